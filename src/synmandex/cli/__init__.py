@@ -23,7 +23,7 @@ def _version_callback(value: bool) -> None:
 
 def build_app() -> typer.Typer:
     """Assemble the CLI from the per-stage command modules."""
-    from synmandex.cli import doctor, grasp, hands, human, objects, sim
+    from synmandex.cli import doctor, grasp, hands, human, objects, prior, sim
 
     app = typer.Typer(
         name="synmandex",
@@ -45,6 +45,7 @@ def build_app() -> typer.Typer:
     hands.register(app)
     objects.register(app)
     human.register(app)
+    prior.register(app)
     sim.register(app)
     grasp.register(app)
     return app

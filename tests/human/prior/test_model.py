@@ -47,7 +47,7 @@ def test_training_is_seeded_and_checkpoint_round_trips(tmp_path: Path) -> None:
     assert r1.steps == 20
     assert r1.data_hash == data.content_hash()
     pts = torch.as_tensor(data.object_points[0])
-    s1 = m1.sample(pts, 8, torch.Generator().manual_seed(0), num_steps=10)
+    s1 = m1.sample(pts, 8, torch.Generator().manual_seed(0), num_steps=10).h
     assert s1.shape == (8, 5)
     assert torch.isfinite(s1).all()
     save_checkpoint(m1, tmp_path / "ckpt" / "prior.pt")
@@ -55,7 +55,7 @@ def test_training_is_seeded_and_checkpoint_round_trips(tmp_path: Path) -> None:
     assert m3.feature_names == data.feature_names
     assert m3.config == TINY
     assert m3.data_hash == data.content_hash()
-    s3 = m3.sample(pts, 8, torch.Generator().manual_seed(0), num_steps=10)
+    s3 = m3.sample(pts, 8, torch.Generator().manual_seed(0), num_steps=10).h
     torch.testing.assert_close(s1, s3)
     assert not list((tmp_path / "ckpt").glob("*.tmp"))
 
@@ -65,7 +65,7 @@ def test_sample_is_unnormalised() -> None:
     model, _ = train_prior(data, TINY)
     feats = torch.as_tensor(data.features, dtype=torch.float32)
     torch.testing.assert_close(model.mean, feats.mean(0))
-    x = model.sample(torch.as_tensor(data.object_points[0]), 200, torch.Generator().manual_seed(1), 10)
+    x = model.sample(torch.as_tensor(data.object_points[0]), 200, torch.Generator().manual_seed(1), 10).h
     # Columns come back in data units: their spreads are ordered like the data's (3 > 2 > 1 > .1 > .01).
     assert torch.equal(x.std(0).argsort(), feats.std(0).argsort())
     assert ((x.mean(0) - feats.mean(0)).abs() < 3 * feats.std(0)).all()
@@ -101,3 +101,58 @@ def test_bad_checkpoints(tmp_path: Path) -> None:
     torch.save({"version": 99}, tmp_path / "old.pt")
     with pytest.raises(DatasetError, match="version"):
         load_checkpoint(tmp_path / "old.pt")
+
+
+def _labelled(seed: int = 0) -> PriorData:
+    """Label 0 uses columns 0-2 (mean near 0); label 1 uses all five (columns 3-4 near 5)."""
+    rng = np.random.default_rng(seed)
+    lab = rng.integers(0, 2, size=60)
+    f = rng.normal(size=(60, 5)).astype(np.float32) * 0.1
+    f[lab == 1, 3:] += 5.0
+    f[lab == 0, 3:] = 0.0
+    masks = np.array([[1, 1, 1, 0, 0], [1, 1, 1, 1, 1]], dtype=bool)
+    return PriorData(
+        features=f,
+        object_index=np.zeros(60, dtype=np.int64),
+        object_points=rng.normal(size=(1, 64, 3)).astype(np.float32) * 0.05,
+        feature_names=("a", "b", "c", "d", "e"),
+        object_names=("o",),
+        labels=lab,
+        label_names=("one", "two"),
+        label_masks=masks,
+    )
+
+
+def test_labelled_prior_masks_columns_and_draws_allowed_labels(tmp_path: Path) -> None:
+    data = _labelled()
+    model, _ = train_prior(data, TINY)
+    assert model.label_names == ("one", "two")
+    # The normaliser of a masked column only sees the rows that use it.
+    assert abs(float(model.mean[3]) - 5.0) < 0.1
+    pts = torch.as_tensor(data.object_points[0])
+    probs = model.label_probs(pts)
+    assert probs.shape == (2,)
+    assert float(probs.sum()) == pytest.approx(1.0, abs=1e-6)
+    out = model.sample(pts, 32, torch.Generator().manual_seed(0), 5, allowed=torch.tensor([True, False]))
+    assert (out.label == 0).all()
+    torch.testing.assert_close(out.h[:, 3:], model.mean[3:].expand(32, 2))  # unused columns hold the mean
+    fixed = model.sample(pts, 4, torch.Generator().manual_seed(0), 5, labels=torch.tensor([1, 1, 0, 1]))
+    assert fixed.label.tolist() == [1, 1, 0, 1]
+    with pytest.raises(ShapeError):
+        model.sample(pts, 4, labels=torch.tensor([0, 2, 0, 0]))
+    save_checkpoint(model, tmp_path / "l.pt")
+    again = load_checkpoint(tmp_path / "l.pt", expected_data_hash=data.content_hash(), strict=True)
+    assert torch.equal(again.label_masks, model.label_masks)
+    assert data.content_hash() != _data().content_hash()
+
+
+def test_data_hash_mismatch_warns_or_raises(tmp_path: Path) -> None:
+    from synmandex.human.prior.model import DataHashWarning
+
+    model, _ = train_prior(_data(), TINY)
+    save_checkpoint(model, tmp_path / "p.pt")
+    other = _data(seed=1).content_hash()
+    with pytest.warns(DataHashWarning, match="trained on data with hash"):
+        load_checkpoint(tmp_path / "p.pt", expected_data_hash=other)
+    with pytest.raises(DatasetError, match="expected"):
+        load_checkpoint(tmp_path / "p.pt", expected_data_hash=other, strict=True)

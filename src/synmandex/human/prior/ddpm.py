@@ -108,7 +108,11 @@ def q_sample(sched: Schedule, h0: torch.Tensor, t: torch.Tensor, eps: torch.Tens
 
 
 def diffusion_loss(
-    sched: Schedule, eps_fn: EpsFn, h0: torch.Tensor, generator: torch.Generator | None = None
+    sched: Schedule,
+    eps_fn: EpsFn,
+    h0: torch.Tensor,
+    generator: torch.Generator | None = None,
+    mask: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Monte-Carlo estimate of eq. app_ddpm_loss: ``E_{t, eps} |eps - eps_theta(h_t, t)|^2``.
 
@@ -117,15 +121,22 @@ def diffusion_loss(
         eps_fn: the noise predictor (conditioning closed over).
         h0: (B, D) normalised clean samples.
         generator: RNG for ``t`` and ``eps``.
+        mask: optional (B, D) 0/1 weights: the columns a row uses (e.g. one hand of a
+            two-hand layout). Unused columns are zeroed in ``h_t`` and left out of the loss.
 
     Returns:
-        () mean over the batch of the squared error summed over D, divided by D.
+        () the mean squared error over the (used) entries.
     """
     B = h0.shape[0]
     t = torch.randint(0, sched.num_steps, (B,), generator=generator, device=h0.device)
     eps = torch.randn(h0.shape, generator=generator, device=h0.device, dtype=h0.dtype)
     h_t = q_sample(sched, h0, t, eps)
-    return ((eps_fn(h_t, t) - eps) ** 2).mean()
+    if mask is None:
+        return ((eps_fn(h_t, t) - eps) ** 2).mean()
+    if mask.shape != h0.shape:
+        raise ShapeError(f"mask must have shape {tuple(h0.shape)}, got {tuple(mask.shape)}")
+    err = (eps_fn(h_t * mask, t) - eps) ** 2 * mask
+    return err.sum() / mask.sum().clamp(min=1.0)
 
 
 def ddpm_sample(

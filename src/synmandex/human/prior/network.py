@@ -30,6 +30,9 @@ class NetworkConfig(Config):
         time_dim: size of the timestep embedding.
         point_scale: points are divided by this (metres) before encoding, so hand-sized
             objects have coordinates of order 1.
+        num_labels: number of class labels (grasp types); 0 for an unconditional-type prior.
+            With labels the denoiser is also conditioned on a label embedding and has a type
+            head ``logits(label | object)`` over the object feature.
     """
 
     point_dims: tuple[int, ...] = (64, 128, 256)
@@ -37,6 +40,7 @@ class NetworkConfig(Config):
     num_blocks: int = 4
     time_dim: int = 128
     point_scale: float = 0.1
+    num_labels: int = 0
 
     def __post_init__(self) -> None:
         if not self.point_dims or min(self.point_dims) < 1:
@@ -45,6 +49,8 @@ class NetworkConfig(Config):
             raise ConfigError(f"bad sizes: {self.hidden=}, {self.num_blocks=}, {self.time_dim=} (even, >= 2)")
         if self.point_scale <= 0:
             raise ConfigError(f"point_scale must be > 0, got {self.point_scale=}")
+        if self.num_labels < 0:
+            raise ConfigError(f"num_labels must be >= 0, got {self.num_labels=}")
 
 
 def timestep_features(t: torch.Tensor, dim: int, max_period: float = 10_000.0) -> torch.Tensor:
@@ -100,7 +106,10 @@ class _FiLMBlock(nn.Module):
 
 
 class Denoiser(nn.Module):
-    """``eps_theta(h_t, t, object points)``: (B, D), (B,), (B, P, 3) -> (B, D).
+    """``eps_theta(h_t, t, object points[, label])``: (B, D), (B,), (B, P, 3), (B,) -> (B, D).
+
+    With ``cfg.num_labels > 0`` the conditioning adds a label embedding and
+    :meth:`type_logits` predicts the label distribution from the object feature alone.
 
     The object feature can be computed once per object with :meth:`encode` and passed as
     ``obj_feat`` to avoid re-encoding at every sampling step.
@@ -121,10 +130,22 @@ class Denoiser(nn.Module):
         self.inp = nn.Linear(dim, cfg.hidden)
         self.blocks = nn.ModuleList([_FiLMBlock(cfg.hidden, cond_dim) for _ in range(cfg.num_blocks)])
         self.out = nn.Sequential(nn.LayerNorm(cfg.hidden), nn.Linear(cfg.hidden, dim))
+        if cfg.num_labels > 0:
+            self.label_emb = nn.Embedding(cfg.num_labels, cond_dim)
+            self.type_head = nn.Sequential(
+                nn.Linear(self.encoder.out_dim, cfg.hidden), nn.SiLU(), nn.Linear(cfg.hidden, cfg.num_labels)
+            )
 
     def encode(self, points: torch.Tensor) -> torch.Tensor:
         """Object feature (B, F) of point clouds (B, P, 3)."""
         out: torch.Tensor = self.encoder(points)
+        return out
+
+    def type_logits(self, obj_feat: torch.Tensor) -> torch.Tensor:
+        """(B, F) object features -> (B, num_labels) logits of ``p(label | object)``."""
+        if self.cfg.num_labels == 0:
+            raise ConfigError("this denoiser has no labels (num_labels=0)")
+        out: torch.Tensor = self.type_head(obj_feat)
         return out
 
     def forward(
@@ -133,8 +154,11 @@ class Denoiser(nn.Module):
         t: torch.Tensor,
         points: torch.Tensor | None = None,
         obj_feat: torch.Tensor | None = None,
+        label: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Predict the noise in ``h_t``; give either ``points`` or a precomputed ``obj_feat``."""
+        """Predict the noise in ``h_t``; give either ``points`` or a precomputed ``obj_feat``.
+
+        ``label`` (B,) int64 is required when ``cfg.num_labels > 0`` and refused otherwise."""
         if h_t.ndim != 2 or h_t.shape[-1] != self.dim:
             raise ShapeError(f"h_t must have shape (B, {self.dim}), got {tuple(h_t.shape)}")
         if obj_feat is None:
@@ -142,6 +166,13 @@ class Denoiser(nn.Module):
                 raise ShapeError("give the object as points (B, P, 3) or obj_feat (B, F)")
             obj_feat = self.encode(points)
         cond = self.time_mlp(timestep_features(t, self.cfg.time_dim)) + self.obj_mlp(obj_feat)  # (B, C)
+        if self.cfg.num_labels > 0:
+            if label is None or label.shape != h_t.shape[:1]:
+                got = None if label is None else tuple(label.shape)
+                raise ShapeError(f"label must be ({h_t.shape[0]},) int64 for a labelled denoiser, got {got}")
+            cond = cond + self.label_emb(label)
+        elif label is not None:
+            raise ShapeError("this denoiser has no labels (num_labels=0) but a label was given")
         x = self.inp(h_t)
         for blk in self.blocks:
             x = blk(x, cond)
