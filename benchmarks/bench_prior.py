@@ -51,7 +51,7 @@ def main() -> None:
     ap.add_argument("--checkpoint", type=Path, default=None)
     ap.add_argument("-n", type=int, default=240)
     ap.add_argument("--steps", type=int, default=20)
-    ap.add_argument("--project-steps", type=int, default=20)
+    ap.add_argument("--project-steps", type=int, default=40)
     ap.add_argument("--objects", type=int, default=0, help="Limit the number of held-out objects.")
     args = ap.parse_args()
     torch.set_num_threads(1)

@@ -187,7 +187,7 @@ def _add_sample_commands(prior: typer.Typer) -> None:
         ] = None,
         seed: int = typer.Option(0, "--seed", help="Seed of the labels and the initial noise."),
         steps: int = typer.Option(20, "--steps", help="DDIM steps."),
-        project_steps: int = typer.Option(20, "--project-steps", help="Skin projection steps (0: off)."),
+        project_steps: int = typer.Option(40, "--project-steps", help="Skin projection steps (0: off)."),
         device: str = typer.Option("cpu", "--device"),
         cache_dir: Annotated[Path | None, typer.Option("--cache-dir", help=CACHE_HELP)] = None,
         as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),

@@ -142,6 +142,10 @@ def pregrasp_prior_data(
 class ProjectConfig(Config):
     """The post-hoc skin projection of sampled pre-grasps (wrist translation only).
 
+    First a hand whose skin is further than ``reach_m - 5 mm`` from the object's surface
+    samples moves straight toward the nearest one until it is that far; then ``steps`` Adam
+    steps on the energy of the module docstring.
+
     Attributes:
         steps: Adam steps (0 disables the projection).
         lr_m: Adam step size, metres.
@@ -150,8 +154,8 @@ class ProjectConfig(Config):
         reach_weight: weight of the pull-in term.
     """
 
-    steps: int = 20
-    lr_m: float = 0.002
+    steps: int = 40
+    lr_m: float = 0.003
     margin_m: float = 0.002
     reach_m: float = 0.025
     reach_weight: float = 0.1
@@ -180,6 +184,29 @@ def skin_distance(hand: HumanHand, obj: PreparedObject, p: HandParams) -> torch.
     return obj.sdf.query(c_obj).sdf - _radii(hand, p.shape)
 
 
+def _approach(
+    obj: PreparedObject, c_rot: torch.Tensor, rad: torch.Tensor, t: torch.Tensor, target_m: float
+) -> torch.Tensor:
+    """Translate hands whose skin is further than ``target_m`` from the object straight toward it.
+
+    The nearest (axis point, surface sample) pair is found by brute force over the object's
+    surface samples (the SDF grid ends a few cm beyond the object, so its gradient cannot pull
+    a far hand), and the hand moves along it until that skin point is ``target_m`` away.
+    c_rot (n, CQ, 3) rotated axis points, rad (n, CQ), t (n, 3) -> (n, 3).
+    """
+    surf = obj.surface_points[:1024].to(t.dtype)  # (P, 3)
+    c = c_rot + t[:, None]  # (n, CQ, 3)
+    d = torch.cdist(c, surf[None].expand(c.shape[0], -1, -1))  # (n, CQ, P)
+    d_skin = d - rad[..., None]
+    flat = d_skin.reshape(d.shape[0], -1).argmin(-1)  # (n,)
+    i_c, i_s = flat // surf.shape[0], flat % surf.shape[0]
+    rows = torch.arange(c.shape[0])
+    gap = d_skin[rows, i_c, i_s]  # (n,)
+    v = surf[i_s] - c[rows, i_c]  # (n, 3)
+    move = torch.clamp(gap - target_m, min=0.0)[:, None] * v / v.norm(dim=-1, keepdim=True).clamp(min=1e-9)
+    return t + move
+
+
 def project_hands(hand: HumanHand, obj: PreparedObject, p: HandParams, cfg: ProjectConfig) -> HandParams:
     """Move each hand's wrist (translation only) out of the object and toward its surface."""
     if cfg.steps == 0 or p.t.shape[0] == 0:
@@ -187,7 +214,7 @@ def project_hands(hand: HumanHand, obj: PreparedObject, p: HandParams, cfg: Proj
     _, c = _skin_wrist(hand, p.pose, p.shape)
     c_rot = torch.einsum("nij,npj->npi", p.R, c).detach()  # (n, CQ, 3)
     rad = _radii(hand, p.shape)  # (n, CQ)
-    t = p.t.detach().clone()
+    t = _approach(obj, c_rot, rad, p.t.detach().clone(), cfg.reach_m - 0.005)
     m1, m2 = (
         torch.zeros_like(t),
         torch.zeros_like(t),
