@@ -204,7 +204,8 @@ def _approach(
     gap = d_skin[rows, i_c, i_s]  # (n,)
     v = surf[i_s] - c[rows, i_c]  # (n, 3)
     move = torch.clamp(gap - target_m, min=0.0)[:, None] * v / v.norm(dim=-1, keepdim=True).clamp(min=1e-9)
-    return t + move
+    out: torch.Tensor = t + move
+    return out
 
 
 def project_hands(hand: HumanHand, obj: PreparedObject, p: HandParams, cfg: ProjectConfig) -> HandParams:
