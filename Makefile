@@ -20,7 +20,9 @@ demo: env
 	$(BIN)/synmandex objects render mug --out $(DEMO_OUT)/mug.png
 	$(BIN)/synmandex grasp optimize --object mug --seeds 32 --out $(DEMO_OUT)/grasp/mug --json | tee $(DEMO_OUT)/grasp_report.json
 	$(BIN)/synmandex sim validate $(DEMO_OUT)/grasp --protocol six-dir --json | tee $(DEMO_OUT)/sim_report.json
-	@echo "demo: wrote $(DEMO_OUT)/grasp/mug (grasps.npz, summary.json), grasp_report.json, sim_report.json, mug.png"
+	$(BIN)/synmandex prior sample --object mug -n 240 --out $(DEMO_OUT)/prior/mug --json | tee $(DEMO_OUT)/prior_report.json
+	@echo "demo: wrote $(DEMO_OUT)/grasp/mug (grasps.npz, summary.json), grasp_report.json, sim_report.json, mug.png,"
+	@echo "      prior/mug.npz (240 human pre-grasps from the shipped prior), prior_report.json"
 
 lint: env
 	$(BIN)/ruff check src tests benchmarks

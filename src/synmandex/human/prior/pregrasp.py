@@ -12,8 +12,9 @@ for a bimanual pair (``"two_hand_wrap:small_diameter+small_diameter"``). Each la
 mask selects the halves it uses. The prior's type head learns ``p(label | object)``; sampling
 draws the label from it (restricted to single-hand or to bimanual labels), then the pose.
 
-**Projection** (optional, after sampling): a few Adam steps on the wrist translation only
-(rotation, joints and shape untouched) of ``E = sum_c relu(margin - d_c)^2 +
+**Projection** (optional, after sampling), on the wrist translation only (rotation, joints
+and shape untouched): a far hand first moves straight toward the object's nearest surface
+sample (:func:`_approach`), then Adam steps on ``E = sum_c relu(margin - d_c)^2 +
 w relu(min_c d_c - reach)^2``, with ``d_c = sdf(c) - r`` the skin distance at the capsule-axis
 points ``c`` (the bound the synthesiser uses). It pushes a penetrating hand out and pulls a
 far one in; the quality figures are reported with and without it.
