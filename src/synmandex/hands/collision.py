@@ -269,89 +269,136 @@ def union_signed_distance_fast(x: torch.Tensor, caps: Capsules) -> torch.Tensor:
 
 
 def capsule_pair_distance(
-    caps1: Capsules, caps2: Capsules, index1: torch.Tensor, index2: torch.Tensor
+    caps1: Capsules, caps2: Capsules, index1: torch.Tensor, index2: torch.Tensor, compiled: bool = False
 ) -> torch.Tensor:
     """Signed distances between capsule pairs ``(caps1[index1[k]], caps2[index2[k]])``.
 
     The same values as :func:`capsule_capsule_distance` on the gathered capsules (up to
-    float rounding), computed in a ``(P, 3, B)`` layout instead of ``(B, P, 3)`` (each pair
-    gathered as whole contiguous rows, the batch innermost).
-
-    Steps: without autograd, the closest-point parameters of the two segments (Ericson,
-    *Real-Time Collision Detection*, 5.1.9, in its clamp form: ``s`` from the infinite lines
-    (0 where parallel), ``t = clamp((b s + f) / e)``, ``s = clamp((b t - c) / a)``, which
-    also covers the point-segment and point-point cases); then, with autograd,
-    ``|a1 + s d1 - a2 - t d2| - r1 - r2`` (``s``, ``t`` constants, as in the reference).
-    The backward pass is written out (:class:`_CapsulePairDistance`): with ``u`` the unit
-    vector between the closest points, ``d/da1 = (1 - s) u``, ``d/db1 = s u``,
-    ``d/da2 = -(1 - t) u``, ``d/db2 = -t u``, scattered back to the capsules with
-    ``index_add``. First derivatives only.
+    float rounding); a wrapper of :func:`capsule_pair_distance_soa` for ``(B, C, 3)``
+    endpoints.
 
     Args:
         caps1, caps2: capsules with (B, C1, 3) and (B, C2, 3) endpoints (may be the same).
         index1, index2: (P,) long capsule indices of each pair.
+        compiled: use the ``torch.compile``d forward (see :func:`capsule_pair_distance_soa`).
 
     Returns:
         (B, P) signed distances (negative: overlap depth).
     """
-    args = (caps1.a, caps1.b, caps1.radius, caps2.a, caps2.b, caps2.radius, index1, index2)
-    out: torch.Tensor = _CapsulePairDistance.apply(*args)  # type: ignore[no-untyped-call]
+
+    def soa(v: torch.Tensor) -> torch.Tensor:
+        return v.permute(1, 2, 0)  # (C, 3, B)
+
+    a1, a2 = soa(caps1.a), soa(caps2.a)
+    d1, d2 = soa(caps1.b - caps1.a), soa(caps2.b - caps2.a)
+    n = capsule_pair_distance_soa(a1, d1, a2, d2, index1, index2, compiled)  # (P, B)
+    return (n - (caps1.radius[index1] + caps2.radius[index2])[:, None]).T  # (B, P)
+
+
+def capsule_pair_distance_soa(
+    a1: torch.Tensor,
+    d1: torch.Tensor,
+    a2: torch.Tensor,
+    d2: torch.Tensor,
+    index1: torch.Tensor,
+    index2: torch.Tensor,
+    compiled: bool = False,
+) -> torch.Tensor:
+    """Distances between the axes of capsule pairs, batch innermost (radii not subtracted).
+
+    Steps: without autograd, gather the pairs' segments as whole rows ``(P, 3, B)`` and get
+    the closest-point parameters (Ericson, *Real-Time Collision Detection*, 5.1.9, in its
+    clamp form: ``s`` from the infinite lines (0 where parallel),
+    ``t = clamp((b s + f) / e)``, ``s = clamp((b t - c) / a)``, which also covers the
+    point-segment and point-point cases), then ``|a1 + s d1 - a2 - t d2|``. The backward
+    pass is written out (:class:`_CapsulePairDistance`): with ``u`` the unit vector between
+    the closest points, ``d/da1 = u``, ``d/dd1 = s u``, ``d/da2 = -u``, ``d/dd2 = -t u``
+    (``s``, ``t`` constants: at the optimum the distance does not depend on them),
+    scattered back to the capsules with ``index_add``. First derivatives only.
+
+    Args:
+        a1, d1: (C1, 3, B) first endpoints and axes ``b - a`` of the first capsule set.
+        a2, d2: (C2, 3, B) the same for the second set (may be the same tensors).
+        index1, index2: (P,) long capsule indices of each pair.
+        compiled: run the forward through ``torch.compile`` (built on first use, needs a C++
+            compiler; the eager path is the default and gives the same values).
+
+    Returns:
+        (P, B) distances between the segments.
+    """
+    out: torch.Tensor = _CapsulePairDistance.apply(a1, d1, a2, d2, index1, index2, compiled)  # type: ignore[no-untyped-call]
     return out
 
 
+def _dot3(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    """Dot product over dim 1 of ``(P, 3, B)`` tensors: (P, B), three fused ops."""
+    out = x[:, 0] * y[:, 0]  # (P, B)
+    out.addcmul_(x[:, 1], y[:, 1])
+    return out.addcmul_(x[:, 2], y[:, 2])
+
+
+def _pair_forward(
+    a1: torch.Tensor, d1: torch.Tensor, a2: torch.Tensor, d2: torch.Tensor, i: torch.Tensor, j: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Forward of :func:`capsule_pair_distance_soa`: ``(|w| (P, B), w (P, 3, B), s, t (P, 1, B))``."""
+    eps = 1e-14
+    inv_aa = 1.0 / _dot3(d1, d1).clamp_min(eps)  # (C1, B)
+    inv_ee = 1.0 / _dot3(d2, d2).clamp_min(eps)  # (C2, B)
+    D1 = d1.index_select(0, i)  # (P, 3, B)
+    D2 = d2.index_select(0, j)
+    R = a1.index_select(0, i) - a2.index_select(0, j)  # (P, 3, B)
+    aa = _dot3(D1, D1)  # (P, B) |d1|^2
+    ee = _dot3(D2, D2)
+    bb = _dot3(D1, D2)
+    cc = _dot3(D1, R)
+    ff = _dot3(D2, R)
+    ae = aa * ee
+    denom = torch.addcmul(ae, bb, bb, value=-1.0)
+    s = torch.addcmul(bb * ff, cc, ee, value=-1.0).div_(denom.clamp_min(eps))
+    s = torch.where(denom > eps * (ae + eps), s, 0.0).clamp_(0, 1)
+    t = torch.addcmul(ff, bb, s).mul_(inv_ee.index_select(0, j)).clamp_(0, 1)
+    s = torch.addcmul(-cc, bb, t).mul_(inv_aa.index_select(0, i)).clamp_(0, 1)
+    s3, t3 = s[:, None], t[:, None]  # (P, 1, B)
+    w = R.addcmul_(D1, s3).addcmul_(D2, t3, value=-1.0)  # (P, 3, B) closest point 1 - closest point 2
+    n = _dot3(w, w).add_(_EPS).sqrt_()  # (P, B)
+    return n, w, s3, t3
+
+
+_COMPILED: dict[str, Any] = {}
+
+
+def _compiled_pair_forward() -> Any:
+    if "pair" not in _COMPILED:
+        _COMPILED["pair"] = torch.compile(_pair_forward, dynamic=True)
+    return _COMPILED["pair"]
+
+
 class _CapsulePairDistance(torch.autograd.Function):
-    """Forward and hand-written backward of :func:`capsule_pair_distance`."""
+    """Forward and hand-written backward of :func:`capsule_pair_distance_soa`."""
 
     @staticmethod
-    def forward(ctx: Any, *args: torch.Tensor) -> torch.Tensor:
-        a1, b1, r1, a2, b2, r2, index1, index2 = args
-
-        def rows(v: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
-            return v.permute(1, 2, 0).contiguous().index_select(0, index)  # (P, 3, B), whole rows
-
-        A1 = rows(a1, index1)  # (P, 3, B)
-        D1 = rows(b1, index1).sub_(A1)
-        A2 = rows(a2, index2)
-        D2 = rows(b2, index2).sub_(A2)
-        eps = 1e-14
-        aa = (D1 * D1).sum(1)  # (P, B) |d1|^2
-        ee = (D2 * D2).sum(1)  # (P, B) |d2|^2
-        R = A1 - A2  # (P, 3, B)
-        bb = (D1 * D2).sum(1)  # (P, B)
-        cc = (D1 * R).sum(1)
-        ff = (D2 * R).sum(1)
-        ae = aa * ee
-        denom = ae - bb * bb
-        s = torch.where(denom > eps * (ae + eps), (bb * ff - cc * ee) / denom.clamp_min(eps), 0.0).clamp_(
-            0, 1
-        )
-        t = (bb * s + ff).div_(ee.clamp_min(eps)).clamp_(0, 1)
-        s = (bb * t - cc).div_(aa.clamp_min(eps)).clamp_(0, 1)
-        s, t = s[:, None], t[:, None]  # (P, 1, B)
-        w = R.add_(D1.mul_(s)).sub_(D2.mul_(t))  # (P, 3, B) closest point 1 - closest point 2
-        n = torch.sqrt((w * w).sum(1, keepdim=True) + _EPS)  # (P, 1, B)
-        ctx.save_for_backward(w.div_(n), s, t, index1, index2)
-        ctx.sizes = (a1.shape[1], a2.shape[1])
-        return n[:, 0].T - r1[index1] - r2[index2]  # (B, P)
+    def forward(ctx: Any, *args: Any) -> torch.Tensor:
+        a1, d1, a2, d2, index1, index2, compiled = args
+        fwd = _compiled_pair_forward() if compiled else _pair_forward
+        n, w, s, t = fwd(a1, d1, a2, d2, index1, index2)
+        if any(ctx.needs_input_grad[:4]):
+            ctx.save_for_backward(w.div_(n[:, None]), s, t, index1, index2)
+        ctx.sizes = (a1.shape[0], a2.shape[0])
+        return n  # (P, B)
 
     @staticmethod
     def backward(ctx: Any, *grads: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
-        (g,) = grads  # (B, P)
+        (g,) = grads  # (P, B)
         u, s, t, index1, index2 = ctx.saved_tensors
         C1, C2 = ctx.sizes
-        gw = u * g.T[:, None]  # (P, 3, B)
-        B = g.shape[0]
+        gw = u * g[:, None]  # (P, 3, B)
 
         def scatter(index: torch.Tensor, v: torch.Tensor, C: int) -> torch.Tensor:
-            out = v.new_zeros(C, 3, B).index_add_(0, index, v)  # (C, 3, B)
-            return out.permute(2, 0, 1)  # (B, C, 3)
+            return v.new_zeros(C, v.shape[1], v.shape[2]).index_add_(0, index, v)  # (C, 3, B)
 
         need = ctx.needs_input_grad
-        g_a1 = scatter(index1, gw * (1 - s), C1) if need[0] else None
-        g_b1 = scatter(index1, gw * s, C1) if need[1] else None
-        g_a2 = scatter(index2, gw * (t - 1), C2) if need[3] else None
-        g_b2 = scatter(index2, -gw * t, C2) if need[4] else None
-        gs = g.sum(0)  # (P,)
-        g_r1 = -gs.new_zeros(C1).index_add_(0, index1, gs) if need[2] else None
-        g_r2 = -gs.new_zeros(C2).index_add_(0, index2, gs) if need[5] else None
-        return g_a1, g_b1, g_r1, g_a2, g_b2, g_r2, None, None
+        g_d1 = scatter(index1, gw * s, C1) if need[1] else None
+        g_d2 = scatter(index2, gw * t, C2).neg_() if need[3] else None
+        g_a1 = scatter(index1, gw, C1) if need[0] else None
+        g_a2 = scatter(index2, gw, C2).neg_() if need[2] else None
+        return g_a1, g_d1, g_a2, g_d2, None, None, None

@@ -191,25 +191,73 @@ def _local_from_basis(q: torch.Tensor, joint_index: torch.Tensor, basis: torch.T
     return T.reshape(B, -1, 4, 4)  # (B, L, 4, 4)
 
 
-def forward_kinematics(q: torch.Tensor, buf: KinematicBuffers) -> torch.Tensor:
-    """Link poses in the root frame, ``T_root_link (B, L, 4, 4)``, for ``q (B, J)``.
+def forward_kinematics_soa(
+    q: torch.Tensor, buf: KinematicBuffers, T_world_root: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Link poses as ``(L, 3, 4, B)`` top rows, the batch innermost, for ``q (B, J)``.
 
-    The local transforms are built in level order (links grouped by tree depth, see
-    :func:`joint_motion_fast`) and the tree is composed level by level:
-    ``T_root_link[level d] = T_root_link[level d - 1][parents] @ T_parent_link[level d]``,
-    one batched matmul per depth (the parent gather is skipped where it is the identity).
+    Steps:
+
+    1. gather one joint value per link (level order, links grouped by tree depth) as
+       ``(L, B)`` rows and build every local transform at once,
+       ``T_parent_link = basis_0 + sin q basis_1 + (1 - cos q) basis_2 + q basis_3`` (see
+       :func:`joint_motion_fast`), three fused multiply-adds on ``(L, 3, 4, B)``;
+    2. compose the tree level by level, ``T[level d] = T[level d - 1][parents] T_local[level d]``,
+       as three broadcast multiply-adds on ``(L_d, 3, 4, B)`` per depth (3x4 affine product,
+       no small-matrix matmul); an optional ``T_world_root (B, 4, 4)`` is composed into the
+       root, so every link comes out in the world frame at no extra cost;
+    3. reorder the levels back to link order.
+
+    The layout keeps the batch contiguous, so every step is a long vectorised loop.
     """
     if q.ndim != 2 or q.shape[1] != buf.num_joints:
         raise ShapeError(f"q must have shape (B, {buf.num_joints}), got {tuple(q.shape)}")
-    T_local = _local_from_basis(q, buf.order_joint_index, buf.order_basis)  # (B, L, 4, 4), level order
+    B = q.shape[0]
+    L = buf.order_basis.shape[0]
+    q_pad = torch.cat([q.T, q.new_zeros(1, B)], dim=0)  # (J + 1, B)
+    q_link = q_pad.index_select(0, buf.order_joint_index)  # (L, B) level order
+    basis = buf.order_basis.view(L, 4, 4, 4)[:, :, :3].permute(1, 0, 2, 3).unsqueeze(-1)  # (4, L, 3, 4, 1)
+    T_local = torch.addcmul(basis[0], basis[1], torch.sin(q_link)[:, None, None])  # (L, 3, 4, B)
+    T_local.addcmul_(basis[2], (1.0 - torch.cos(q_link))[:, None, None])
+    T_local.addcmul_(basis[3], q_link[:, None, None])
     start, stop = buf.level_slices[0]
-    prev = T_local[:, start:stop]  # (B, 1, 4, 4) the root (identity origin)
+    prev = T_local[start:stop]  # (1, 3, 4, B) the root
+    if T_world_root is not None:
+        prev = compose_affine_soa(T_world_root[:, :3, :].permute(1, 2, 0)[None], prev)  # (1, 3, 4, B)
     done = [prev]
     for (start, stop), ppos in zip(buf.level_slices[1:], buf.level_parent_prev[1:], strict=True):
-        parents = prev if ppos is None else prev.index_select(1, ppos)  # (B, L_d, 4, 4)
-        prev = parents @ T_local[:, start:stop]  # (B, L_d, 4, 4)
+        parents = prev if ppos is None else prev.index_select(0, ppos)  # (L_d, 3, 4, B)
+        prev = compose_affine_soa(parents, T_local[start:stop])  # (L_d, 3, 4, B)
         done.append(prev)
-    return torch.cat(done, dim=1).index_select(1, buf.link_pos)  # (B, L, 4, 4) back in link order
+    return torch.cat(done, dim=0).index_select(0, buf.link_pos)  # (L, 3, 4, B) link order
+
+
+def compose_affine_soa(T_ab: torch.Tensor, T_bc: torch.Tensor) -> torch.Tensor:
+    """``T_ac = T_ab T_bc`` for affine top rows ``(N, 3, 4, B)`` (broadcasting over N).
+
+    ``R_ac = R_ab R_bc`` and ``t_ac = R_ab t_bc + t_ab``, as three multiply-adds over the
+    inner index plus the translation, each over contiguous ``B``.
+    """
+    out = T_ab[:, :, 0:1] * T_bc[:, None, 0]  # (N, 3, 4, B)
+    out.addcmul_(T_ab[:, :, 1:2], T_bc[:, None, 1])
+    out.addcmul_(T_ab[:, :, 2:3], T_bc[:, None, 2])
+    out[:, :, 3] += T_ab[:, :, 3]
+    return out
+
+
+def soa_to_matrices(T_soa: torch.Tensor) -> torch.Tensor:
+    """``(L, 3, 4, B)`` affine top rows to homogeneous matrices ``(B, L, 4, 4)`` (one copy)."""
+    L, _, _, B = T_soa.shape
+    bottom = T_soa.new_tensor([0.0, 0.0, 0.0, 1.0]).expand(B, L, 1, 4)
+    return torch.cat([T_soa.permute(3, 0, 1, 2), bottom], dim=2)  # (B, L, 4, 4)
+
+
+def forward_kinematics(
+    q: torch.Tensor, buf: KinematicBuffers, T_world_root: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Link poses ``T_world_link (B, L, 4, 4)`` for ``q (B, J)`` (the root frame when
+    ``T_world_root`` is None); see :func:`forward_kinematics_soa` for the steps."""
+    return soa_to_matrices(forward_kinematics_soa(q, buf, T_world_root))
 
 
 def points_on_links(

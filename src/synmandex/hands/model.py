@@ -13,10 +13,11 @@ evaluates the kinematics as given (for optimisers that penalise limits themselve
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from pathlib import Path
-from typing import Literal, NamedTuple
+from typing import TYPE_CHECKING, Literal, NamedTuple
 
 import numpy as np
 import torch
@@ -37,6 +38,9 @@ from synmandex.hands.kinematics import (
 )
 from synmandex.hands.spec import HandSpec, load_hand_spec
 
+if TYPE_CHECKING:
+    from synmandex.hands.vendor_meshes import MeshPenetration, VendorMeshes
+
 LimitMode = Literal["raise", "clamp", "ignore"]
 
 
@@ -52,18 +56,23 @@ class HandConfig(Config):
     Self-collision checks keep only capsule pairs that come within ``pair_margin`` (m) of
     each other in at least one of ``pair_samples`` random in-limit configurations (plus the
     open pose); ``pair_samples = 0`` keeps every pair of non-adjacent links.
+    ``compile = True`` runs the self-collision kernel's forward through ``torch.compile``
+    (opt-in: needs a C++ compiler, compiles on first use; same values as the eager path).
     """
 
     num_surface_points: int = 1024
     seed: int = 0
     pair_samples: int = 2048
     pair_margin: float = 0.03
+    compile: bool = False
 
     def __post_init__(self) -> None:
         if not (isinstance(self.pair_samples, int) and self.pair_samples >= 0):
             raise ConfigError(f"pair_samples must be an integer >= 0, got pair_samples={self.pair_samples!r}")
         if not (isinstance(self.pair_margin, int | float) and self.pair_margin > 0):
             raise ConfigError(f"pair_margin must be a number > 0, got pair_margin={self.pair_margin!r}")
+        if not isinstance(self.compile, bool):
+            raise ConfigError(f"compile must be a bool, got compile={self.compile!r}")
         if not (isinstance(self.num_surface_points, int) and 16 <= self.num_surface_points <= 100_000):
             raise ConfigError(
                 "num_surface_points must be an integer in [16, 100000], "
@@ -109,8 +118,8 @@ class _Buffers(NamedTuple):
     cap_a: torch.Tensor  # (C, 3)
     cap_b: torch.Tensor  # (C, 3)
     cap_r: torch.Tensor  # (C,)
-    cap_ends: torch.Tensor  # (2C, 3) endpoints a then b, sorted by link
-    cap_ends_inverse: torch.Tensor  # (2C,) long: cap_ends[cap_ends_inverse] = cat([a, b])
+    cap_ends: torch.Tensor  # (2C, 4) homogeneous [a, 1] and [b - a, 0] of every capsule, sorted by link
+    cap_ends_inverse: torch.Tensor  # (2C,) long: cap_ends[cap_ends_inverse] = cat([a, b - a])
     surf_p: torch.Tensor  # (P, 3) sorted by link
     surf_n: torch.Tensor  # (P, 3)
     surf_link: torch.Tensor  # (P,) long
@@ -120,6 +129,7 @@ class _Buffers(NamedTuple):
     pair_i: torch.Tensor  # (Pp,) long, capsule index
     pair_j: torch.Tensor  # (Pp,) long
     pair_gather: torch.Tensor  # (pairs, maxM) long into cat([d, inf])
+    pair_r: torch.Tensor  # (Pp,) r_i + r_j
     lower: torch.Tensor  # (J,)
     upper: torch.Tensor  # (J,)
 
@@ -182,6 +192,7 @@ class HandModel:
         self.keypoint_human_index = [(-1 if k.human_index is None else k.human_index) for k in spec.keypoints]
         self._buffers64 = self._build_buffers()
         self._cache: dict[tuple[str, torch.dtype], _Buffers] = {}
+        self.vendor_meshes: VendorMeshes | None = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -332,8 +343,9 @@ class HandModel:
             -1, width
         )
         # capsule endpoints sorted by link for the grouped transform (a of every capsule, then b)
+        ends_h = np.concatenate([np.c_[a, np.ones(len(r))], np.c_[b - a, np.zeros(len(r))]])  # (2C, 4)
         cap_ends, _, _, self._cap_slices, ends_order = _sort_by_link(
-            np.concatenate([a, b]), np.zeros((2 * len(r), 3)), np.concatenate([cap_link, cap_link])
+            ends_h, np.zeros((2 * len(r), 3)), np.concatenate([cap_link, cap_link])
         )
         f64 = torch.float64
         return _Buffers(
@@ -355,6 +367,7 @@ class HandModel:
             torch.as_tensor(np.array(pi, dtype=np.int64)),
             torch.as_tensor(np.array(pj, dtype=np.int64)),
             torch.as_tensor(gather_arr),
+            torch.as_tensor(r[np.array(pi, dtype=np.int64)] + r[np.array(pj, dtype=np.int64)], dtype=f64),
             self.lower.clone(),
             self.upper.clone(),
         )
@@ -432,7 +445,8 @@ class HandModel:
                     t.to(device=like.device, dtype=like.dtype) if t.is_floating_point() else t.to(like.device)
                 )
 
-            self._cache[key] = _Buffers(b.kin.to(like.device, like.dtype), *(f(t) for t in b[1:]))
+            with torch.inference_mode(False):  # normal tensors even when first called in inference mode
+                self._cache[key] = _Buffers(b.kin.to(like.device, like.dtype), *(f(t) for t in b[1:]))
         return self._cache[key]
 
     # ------------------------------------------------------------------ properties
@@ -522,16 +536,14 @@ class HandModel:
         """
         q = self.check_q(q, limits)
         b = self._buf(q)
-        T = forward_kinematics(q, b.kin)  # (B, L, 4, 4) in the wrist frame
-        if T_world_wrist is not None:
-            if not isinstance(T_world_wrist, torch.Tensor) or T_world_wrist.shape != (q.shape[0], 4, 4):
-                shape = (
-                    tuple(T_world_wrist.shape)
-                    if isinstance(T_world_wrist, torch.Tensor)
-                    else type(T_world_wrist)
-                )
-                raise ShapeError(f"T_world_wrist must have shape ({q.shape[0]}, 4, 4), got {shape}")
-            T = T_world_wrist[:, None] @ T  # (B, L, 4, 4)
+        if T_world_wrist is not None and (
+            not isinstance(T_world_wrist, torch.Tensor) or T_world_wrist.shape != (q.shape[0], 4, 4)
+        ):
+            shape = (
+                tuple(T_world_wrist.shape) if isinstance(T_world_wrist, torch.Tensor) else type(T_world_wrist)
+            )
+            raise ShapeError(f"T_world_wrist must have shape ({q.shape[0]}, 4, 4), got {shape}")
+        T = forward_kinematics(q, b.kin, T_world_wrist)  # (B, L, 4, 4) in the world (or wrist) frame
         kp = points_on_links(T, b.kp_link, b.kp_offset)  # (B, N, 3)
         return HandFK(T, kp)
 
@@ -548,10 +560,24 @@ class HandModel:
     def capsules(self, fk: HandFK) -> col.Capsules:
         """The capsules posed by ``fk``: endpoints (B, C, 3), radii (C,), link index (C,)."""
         b = self._buf(fk.T_world_link)
+        a, d = self._capsule_axes(fk)  # (C, 3, B) each
+        return col.Capsules(a.permute(2, 0, 1), (a + d).permute(2, 0, 1), b.cap_r, b.cap_link)
+
+    def _capsule_axes(self, fk: HandFK) -> tuple[torch.Tensor, torch.Tensor]:
+        """Capsule start points ``a`` and axes ``b - a``, each ``(C, 3, B)`` (batch innermost).
+
+        One GEMM per link, ``[a, 1] / [b - a, 0] (E_l, 4) @ T_world_link (4, 3 B)``, on the
+        link poses laid out ``(L, 4, 3, B)``.
+        """
+        b = self._buf(fk.T_world_link)
+        B = fk.T_world_link.shape[0]
         C = b.cap_r.shape[0]
-        ends = points_on_links_grouped(fk.T_world_link, b.cap_ends, self._cap_slices)  # (B, 2C, 3)
-        ends = ends[:, b.cap_ends_inverse]  # (B, 2C, 3): a of every capsule, then b
-        return col.Capsules(ends[:, :C], ends[:, C:], b.cap_r, b.cap_link)
+        T = fk.T_world_link[:, :, :3, :].permute(1, 3, 2, 0).contiguous()  # (L, 4, 3, B)
+        ends = torch.cat(
+            [b.cap_ends[s:e] @ T[link].view(4, 3 * B) for link, s, e in self._cap_slices]
+        )  # (2C, 3 B) sorted by link
+        ends = ends.index_select(0, b.cap_ends_inverse).view(2 * C, 3, B)  # (2C, 3, B): a, then b - a
+        return ends[:C], ends[C:]
 
     def surface_points(self, fk: HandFK) -> SurfacePoints:
         """Points (B, P, 3) on the outer surface of the capsules and outward normals (B, P, 3).
@@ -588,10 +614,13 @@ class HandModel:
         Each column is the minimum over the two links' capsule pairs; negative means overlap.
         """
         b = self._buf(fk.T_world_link)
-        caps = self.capsules(fk)
-        d = col.capsule_pair_distance(caps, caps, b.pair_i, b.pair_j)  # (B, Pp)
-        d = torch.cat([d, d.new_full((d.shape[0], 1), math.inf)], dim=1)  # (B, Pp + 1)
-        return d[:, b.pair_gather].min(dim=-1).values  # (B, pairs)
+        a, ax = self._capsule_axes(fk)  # (C, 3, B)
+        n = col.capsule_pair_distance_soa(a, ax, a, ax, b.pair_i, b.pair_j, self.config.compile)  # (Pp, B)
+        d = n - b.pair_r[:, None]  # (Pp, B) signed distances
+        d = torch.cat([d, d.new_full((1, d.shape[1]), math.inf)], dim=0)  # (Pp + 1, B)
+        pairs, width = b.pair_gather.shape
+        d = d.index_select(0, b.pair_gather.view(-1)).view(pairs, width, -1)  # (pairs, M, B)
+        return d.amin(dim=1).T  # (B, pairs)
 
     def hand_hand_distance(self, fk: HandFK, other: HandModel, fk_other: HandFK) -> torch.Tensor:
         """Signed distance (B, C, C_other) between every capsule of this hand and of ``other``."""
@@ -615,6 +644,38 @@ class HandModel:
         if n.shape not in ((3,), (fk.T_world_link.shape[0], 3)):
             raise ShapeError(f"normal must have shape (3,) or (B, 3), got {tuple(n.shape)}")
         return col.capsule_plane_distance(self.capsules(fk), n, offset)
+
+    # ------------------------------------------------------------------ vendor meshes
+    def with_vendor_meshes(
+        self, vendor_urdf: str | Path, samples_per_link: int = 2000, seed: int = 0
+    ) -> HandModel:
+        """A copy of this hand (buffers shared) that also holds the vendor's meshes.
+
+        See :func:`synmandex.hands.vendor_meshes.load_vendor_meshes` (typed errors for
+        missing files and mesh paths that escape the vendor file's folder).
+        """
+        from synmandex.hands.vendor_meshes import load_vendor_meshes
+
+        out = copy.copy(self)
+        out.vendor_meshes = load_vendor_meshes(self, vendor_urdf, samples_per_link, seed)
+        return out
+
+    def mesh_penetration(
+        self, fk: HandFK, object_sdf: object, object_points: torch.Tensor | None = None
+    ) -> MeshPenetration:
+        """Mesh-accurate penetration depths (mm, (B,) each) of the vendor meshes and an object.
+
+        Needs :meth:`with_vendor_meshes`; see
+        :func:`synmandex.hands.vendor_meshes.mesh_penetration` for ``object_sdf`` (a
+        callable on world points or a ``trimesh.Trimesh``) and ``object_points``.
+        """
+        from synmandex.hands.vendor_meshes import mesh_penetration
+
+        if self.vendor_meshes is None:
+            raise ConfigError(
+                f"{self.name} holds no vendor meshes; build it with hand.with_vendor_meshes(VENDOR.urdf)"
+            )
+        return mesh_penetration(self.vendor_meshes, fk, object_sdf, object_points)
 
     # ------------------------------------------------------------------ export
     def to_mujoco(self, config: object | None = None) -> str:
