@@ -1,28 +1,90 @@
 """Hand model speed: FK, FK + surface points + self-collision, SDF queries (forward and backward).
 
-Run: ``make bench`` or ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_hands.py``.
+Run: ``make bench`` or ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_hands.py``
+(``--compiled`` adds rows for ``HandConfig(compile=True)``, which compiles for minutes first).
 ``*_reference_ms`` rows time the reference kernels (``collision.union_signed_distance``,
-``collision.capsule_capsule_distance``) on the same inputs, for the speed-up.
+``collision.capsule_capsule_distance``) on the same inputs, for the speed-up. ``*_cpu_ms``
+rows are the best process CPU time of the same call (on a shared machine the wall time also
+counts the time other processes hold the core); ``load`` is ``os.getloadavg()`` at the start.
 """
 
 from __future__ import annotations
+
+import argparse
+import os
+import time
+from collections.abc import Callable
 
 import torch
 
 from _common import best_of, emit
 from synmandex.hands import HandConfig, get_hand
 from synmandex.hands import collision as col
+from synmandex.hands.model import HandModel
+
+
+def best_of_cpu(fn: Callable[[], object], repeats: int = 10) -> float:
+    """Best process CPU time in seconds of ``fn`` over ``repeats`` runs after one warm-up."""
+    fn()
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t0)
+    return best
+
+
+def fk_surface_self(hand: HandModel, results: dict[str, object], prefix: str, gen: torch.Generator) -> None:
+    """The acceptance figure: FK + surface points + self-collision, B = 240 and 1024."""
+    for B in (240, 1024):
+        q = hand.sample_q(B, gen, dtype=torch.float32)
+        T = torch.eye(4).expand(B, 4, 4).contiguous()
+
+        def fwd(q: torch.Tensor = q, T: torch.Tensor = T) -> None:
+            with torch.inference_mode():
+                fk = hand.forward_kinematics(q, T, limits="ignore")
+                hand.surface_points(fk)
+                hand.self_collision_distance(fk)
+
+        def fwd_bwd(q: torch.Tensor = q, T: torch.Tensor = T) -> None:
+            qq = q.clone().requires_grad_(True)
+            fk = hand.forward_kinematics(qq, T, limits="ignore")
+            loss = (
+                hand.surface_points(fk).points.sum() + hand.self_collision_distance(fk).clamp(max=0.005).sum()
+            )
+            loss.backward()
+
+        key = f"{prefix}B{B}_fk_surface_selfcollision"
+        results[f"{key}_ms"] = round(1e3 * best_of(fwd, repeats=10), 3)
+        results[f"{key}_cpu_ms"] = round(1e3 * best_of_cpu(fwd, repeats=10), 3)
+        results[f"{key}_fwd_bwd_ms"] = round(1e3 * best_of(fwd_bwd, repeats=5), 3)
+        results[f"{key}_fwd_bwd_cpu_ms"] = round(1e3 * best_of_cpu(fwd_bwd, repeats=5), 3)
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--compiled", action="store_true", help="also time HandConfig(compile=True)")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
     hand = get_hand("xhand_right")
     results: dict[str, object] = {
         "hand": hand.name,
         "num_surface_points": hand.config.num_surface_points,
         "num_capsules": int(hand.capsule_link_index.shape[0]),
         "num_self_collision_pairs": len(hand.self_collision_pairs),
+        "num_self_collision_capsule_pairs": int(hand._buffers64.pair_i.shape[0]),
+        "load": [round(x, 2) for x in os.getloadavg()],
     }
     gen = torch.Generator().manual_seed(0)
+    fk_surface_self(hand, results, "", gen)
+    if args.compiled:
+        compiled = get_hand("xhand_right", HandConfig(compile=True))
+        t0 = time.perf_counter()
+        with torch.inference_mode():
+            q2 = compiled.q_open.float().repeat(2, 1)
+            compiled.self_collision_distance(compiled.forward_kinematics(q2))
+        results["compiled_first_call_s"] = round(time.perf_counter() - t0, 1)
+        fk_surface_self(compiled, results, "compiled_", gen)
     for B in (240, 1024):
         q = hand.sample_q(B, gen, dtype=torch.float32)
         T = torch.eye(4).expand(B, 4, 4).contiguous()
@@ -31,25 +93,8 @@ def main() -> None:
             with torch.no_grad():
                 hand.forward_kinematics(q, T, limits="ignore")
 
-        def fk_surf_self(q: torch.Tensor = q, T: torch.Tensor = T) -> None:
-            with torch.no_grad():
-                fk = hand.forward_kinematics(q, T, limits="ignore")
-                hand.surface_points(fk)
-                hand.self_collision_distance(fk)
-
-        def fk_surf_self_backward(q: torch.Tensor = q, T: torch.Tensor = T) -> None:
-            qq = q.clone().requires_grad_(True)
-            fk = hand.forward_kinematics(qq, T, limits="ignore")
-            loss = (
-                hand.surface_points(fk).points.sum() + hand.self_collision_distance(fk).clamp(max=0.005).sum()
-            )
-            loss.backward()
-
         results[f"B{B}_fk_ms"] = round(1e3 * best_of(fk_only, repeats=10), 3)
-        results[f"B{B}_fk_surface_selfcollision_ms"] = round(1e3 * best_of(fk_surf_self, repeats=10), 3)
-        results[f"B{B}_fk_surface_selfcollision_fwd_bwd_ms"] = round(
-            1e3 * best_of(fk_surf_self_backward, repeats=5), 3
-        )
+        results[f"B{B}_fk_cpu_ms"] = round(1e3 * best_of_cpu(fk_only, repeats=10), 3)
 
     # signed distance of object points, forward + backward (the grasp optimiser's bottleneck)
     for B, Q in ((32, 512), (240, 512)):

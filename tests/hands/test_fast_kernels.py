@@ -118,3 +118,47 @@ def test_hand_queries_match_reference_kernels(name: str, gen: torch.Generator) -
     (g_self,) = _grads(self_d, q)
     (g_self_ref,) = _grads(pair_ref, q)
     torch.testing.assert_close(g_self, g_self_ref, atol=1e-10, rtol=0)
+
+
+def test_buffers_cached_in_inference_mode_still_differentiate(gen: torch.Generator) -> None:
+    """A hand first queried under inference_mode keeps normal (autograd-safe) buffers."""
+    from synmandex.hands import HandConfig
+
+    hand = get_hand("xhand_right", HandConfig(num_surface_points=64, seed=3))
+    q = hand.sample_q(4, gen, dtype=torch.float32)
+    with torch.inference_mode():
+        d_inf = hand.self_collision_distance(hand.forward_kinematics(q))
+    qq = q.clone().requires_grad_(True)
+    d = hand.self_collision_distance(hand.forward_kinematics(qq))
+    torch.testing.assert_close(d.detach(), d_inf, atol=0, rtol=0)
+    d.sum().backward()
+    assert qq.grad is not None
+    assert torch.isfinite(qq.grad).all()
+
+
+def test_grouped_transform_same_with_and_without_autograd(gen: torch.Generator) -> None:
+    """The no-grad path (GEMMs into one output) equals the autograd path (concatenation)."""
+    hand = get_hand("xhand_left")
+    q = hand.sample_q(5, gen)
+    with torch.no_grad():
+        sp = hand.surface_points(hand.forward_kinematics(q))
+    sp_grad = hand.surface_points(hand.forward_kinematics(q.clone().requires_grad_(True)))
+    torch.testing.assert_close(sp.points, sp_grad.points.detach(), atol=0, rtol=0)
+    torch.testing.assert_close(sp.normals, sp_grad.normals.detach(), atol=0, rtol=0)
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # torch internals, on importing inductor
+def test_compiled_pair_kernel_matches_eager(gen: torch.Generator) -> None:
+    """The opt-in torch.compile path gives the eager values and gradients (compiles once, slow)."""
+    pytest.importorskip("torch._inductor")
+    caps = _random_capsules(gen, B=6, C=8)
+    i = torch.arange(8).repeat_interleave(8)
+    j = torch.arange(8).repeat(8)
+    a = caps.a.permute(1, 2, 0).contiguous().requires_grad_(True)  # (C, 3, B)
+    d = (caps.b - caps.a).permute(1, 2, 0).contiguous().requires_grad_(True)
+    eager = col.capsule_pair_distance_soa(a, d, a, d, i, j)
+    compiled = col.capsule_pair_distance_soa(a, d, a, d, i, j, compiled=True)
+    torch.testing.assert_close(compiled, eager, atol=1e-12, rtol=0)
+    for g_c, g_e in zip(_grads(compiled, a, d), _grads(eager, a, d), strict=True):
+        torch.testing.assert_close(g_c, g_e, atol=1e-10, rtol=0)

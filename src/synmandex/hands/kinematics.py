@@ -300,23 +300,34 @@ def points_on_links_grouped(
         ``(B * 3, 4) @ (4, P_l)`` on homogeneous points, instead of one gathered 3x3 matrix
         per point.
     """
-    B = T_frame_link.shape[0]
     p_h = torch.cat([p_link, p_link.new_ones(p_link.shape[0], 1)], dim=1).T  # (4, P)
-    out = []
-    for link, start, stop in link_slices:
-        T = T_frame_link[:, link, :3, :].reshape(B * 3, 4)  # (B * 3, 4)
-        out.append((T @ p_h[:, start:stop]).reshape(B, 3, stop - start))  # (B, 3, P_l)
-    return torch.cat(out, dim=2).transpose(1, 2)  # (B, P, 3)
+    return _grouped_transform(T_frame_link[..., :3, :], p_h, link_slices)
+
+
+def _grouped_transform(
+    M_link: torch.Tensor, v_t: torch.Tensor, link_slices: tuple[tuple[int, int, int], ...]
+) -> torch.Tensor:
+    """``M_link[:, link] @ v_t[:, start:stop]`` for every link slice: (B, L, 3, K), (K, P) -> (B, P, 3).
+
+    Without autograd each GEMM writes straight into its columns of one (B * 3, P) output
+    (no concatenation copy); with autograd the per-link products are concatenated.
+    """
+    B, _, _, K = M_link.shape
+    P = v_t.shape[1]
+    if not (torch.is_grad_enabled() and (M_link.requires_grad or v_t.requires_grad)):
+        out = M_link.new_empty(B * 3, P)  # (B * 3, P)
+        for link, start, stop in link_slices:
+            torch.mm(M_link[:, link].reshape(B * 3, K), v_t[:, start:stop], out=out[:, start:stop])
+        return out.view(B, 3, P).transpose(1, 2)  # (B, P, 3)
+    parts = [
+        (M_link[:, link].reshape(B * 3, K) @ v_t[:, start:stop]).view(B, 3, stop - start)
+        for link, start, stop in link_slices
+    ]  # (B, 3, P_l) each
+    return torch.cat(parts, dim=2).transpose(1, 2)  # (B, P, 3)
 
 
 def rotate_on_links_grouped(
     T_frame_link: torch.Tensor, v_link: torch.Tensor, link_slices: tuple[tuple[int, int, int], ...]
 ) -> torch.Tensor:
     """Directions version of :func:`points_on_links_grouped`: (B, L, 4, 4), (P, 3) -> (B, P, 3)."""
-    B = T_frame_link.shape[0]
-    v_t = v_link.T  # (3, P)
-    out = []
-    for link, start, stop in link_slices:
-        R = T_frame_link[:, link, :3, :3].reshape(B * 3, 3)  # (B * 3, 3)
-        out.append((R @ v_t[:, start:stop]).reshape(B, 3, stop - start))  # (B, 3, P_l)
-    return torch.cat(out, dim=2).transpose(1, 2)  # (B, P, 3)
+    return _grouped_transform(T_frame_link[..., :3, :3], v_link.T, link_slices)
