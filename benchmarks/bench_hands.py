@@ -25,13 +25,7 @@ from synmandex.hands.model import HandModel
 
 def best_of_cpu(fn: Callable[[], object], repeats: int = 10) -> float:
     """Best process CPU time in seconds of ``fn`` over ``repeats`` runs after one warm-up."""
-    fn()
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t0)
-    return best
+    return best_of(fn, repeats=repeats, clock=time.process_time)
 
 
 def fk_surface_self(hand: HandModel, results: dict[str, object], prefix: str, gen: torch.Generator) -> None:
