@@ -617,10 +617,17 @@ class HandModel:
         a, ax = self._capsule_axes(fk)  # (C, 3, B)
         n = col.capsule_pair_distance_soa(a, ax, a, ax, b.pair_i, b.pair_j, self.config.compile)  # (Pp, B)
         d = n - b.pair_r[:, None]  # (Pp, B) signed distances
-        d = torch.cat([d, d.new_full((1, d.shape[1]), math.inf)], dim=0)  # (Pp + 1, B)
         pairs, width = b.pair_gather.shape
-        d = d.index_select(0, b.pair_gather.view(-1)).view(pairs, width, -1)  # (pairs, M, B)
-        return d.amin(dim=1).T  # (B, pairs)
+        grad = torch.is_grad_enabled() and d.requires_grad
+        with torch.no_grad():
+            d_pad = torch.cat([d, d.new_full((1, d.shape[1]), math.inf)], dim=0)  # (Pp + 1, B)
+            d_pad = d_pad.index_select(0, b.pair_gather.view(-1)).view(pairs, width, -1)  # (pairs, M, B)
+            if not grad:
+                return d_pad.amin(dim=1).T  # (B, pairs)
+            # the nearest capsule pair of each link pair, then one gather with autograd: the
+            # backward pass is a scatter of (pairs, B), not a mask over (pairs, M, B)
+            rows = torch.gather(b.pair_gather, 1, d_pad.argmin(dim=1))  # (pairs, B) rows of d
+        return d.gather(0, rows).T  # (B, pairs)
 
     def hand_hand_distance(self, fk: HandFK, other: HandModel, fk_other: HandFK) -> torch.Tensor:
         """Signed distance (B, C, C_other) between every capsule of this hand and of ``other``."""
