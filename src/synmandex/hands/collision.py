@@ -364,13 +364,34 @@ def _pair_forward(
     return n, w, s3, t3
 
 
+def _pair_backward(
+    u: torch.Tensor,
+    g: torch.Tensor,
+    s: torch.Tensor,
+    t: torch.Tensor,
+    i: torch.Tensor,
+    j: torch.Tensor,
+    C1: int,
+    C2: int,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Backward of :func:`capsule_pair_distance_soa`: gradients for ``a1, d1, a2, d2`` (C, 3, B)."""
+    gw = u * g[:, None]  # (P, 3, B)
+    B = gw.shape[2]
+    g_a1 = gw.new_zeros(C1, 3, B).index_add_(0, i, gw)  # (C1, 3, B)
+    g_d1 = gw.new_zeros(C1, 3, B).index_add_(0, i, gw * s)
+    g_a2 = gw.new_zeros(C2, 3, B).index_add_(0, j, gw, alpha=-1.0)  # (C2, 3, B)
+    g_d2 = gw.new_zeros(C2, 3, B).index_add_(0, j, gw * t, alpha=-1.0)
+    return g_a1, g_d1, g_a2, g_d2
+
+
 _COMPILED: dict[str, Any] = {}
 
 
-def _compiled_pair_forward() -> Any:
-    if "pair" not in _COMPILED:
-        _COMPILED["pair"] = torch.compile(_pair_forward, dynamic=True)
-    return _COMPILED["pair"]
+def _compiled(name: str, fn: Any) -> Any:
+    """``torch.compile(fn)``, built once per process on first use."""
+    if name not in _COMPILED:
+        _COMPILED[name] = torch.compile(fn, dynamic=True)
+    return _COMPILED[name]
 
 
 class _CapsulePairDistance(torch.autograd.Function):
@@ -379,26 +400,19 @@ class _CapsulePairDistance(torch.autograd.Function):
     @staticmethod
     def forward(ctx: Any, *args: Any) -> torch.Tensor:
         a1, d1, a2, d2, index1, index2, compiled = args
-        fwd = _compiled_pair_forward() if compiled else _pair_forward
+        fwd = _compiled("pair_forward", _pair_forward) if compiled else _pair_forward
         n, w, s, t = fwd(a1, d1, a2, d2, index1, index2)
         if any(ctx.needs_input_grad[:4]):
             ctx.save_for_backward(w.div_(n[:, None]), s, t, index1, index2)
         ctx.sizes = (a1.shape[0], a2.shape[0])
+        ctx.compiled = compiled
         return n  # (P, B)
 
     @staticmethod
     def backward(ctx: Any, *grads: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         (g,) = grads  # (P, B)
         u, s, t, index1, index2 = ctx.saved_tensors
-        C1, C2 = ctx.sizes
-        gw = u * g[:, None]  # (P, 3, B)
-
-        def scatter(index: torch.Tensor, v: torch.Tensor, C: int) -> torch.Tensor:
-            return v.new_zeros(C, v.shape[1], v.shape[2]).index_add_(0, index, v)  # (C, 3, B)
-
+        bwd = _compiled("pair_backward", _pair_backward) if ctx.compiled else _pair_backward
+        out = bwd(u, g, s, t, index1, index2, *ctx.sizes)
         need = ctx.needs_input_grad
-        g_d1 = scatter(index1, gw * s, C1) if need[1] else None
-        g_d2 = scatter(index2, gw * t, C2).neg_() if need[3] else None
-        g_a1 = scatter(index1, gw, C1) if need[0] else None
-        g_a2 = scatter(index2, gw, C2).neg_() if need[2] else None
-        return g_a1, g_d1, g_a2, g_d2, None, None, None
+        return (*(o if n else None for o, n in zip(out, need[:4], strict=True)), None, None, None)
