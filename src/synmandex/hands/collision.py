@@ -280,7 +280,7 @@ def capsule_pair_distance(
     Args:
         caps1, caps2: capsules with (B, C1, 3) and (B, C2, 3) endpoints (may be the same).
         index1, index2: (P,) long capsule indices of each pair.
-        compiled: use the ``torch.compile``d forward (see :func:`capsule_pair_distance_soa`).
+        compiled: use the ``torch.compile``d kernel (see :func:`capsule_pair_distance_soa`).
 
     Returns:
         (B, P) signed distances (negative: overlap depth).
@@ -320,8 +320,8 @@ def capsule_pair_distance_soa(
         a1, d1: (C1, 3, B) first endpoints and axes ``b - a`` of the first capsule set.
         a2, d2: (C2, 3, B) the same for the second set (may be the same tensors).
         index1, index2: (P,) long capsule indices of each pair.
-        compiled: run the forward through ``torch.compile`` (built on first use, needs a C++
-            compiler; the eager path is the default and gives the same values).
+        compiled: run the forward and backward through ``torch.compile`` (built on first use,
+            needs a C++ compiler; the eager path is the default and gives the same values).
 
     Returns:
         (P, B) distances between the segments.

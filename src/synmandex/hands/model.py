@@ -56,7 +56,7 @@ class HandConfig(Config):
     Self-collision checks keep only capsule pairs that come within ``pair_margin`` (m) of
     each other in at least one of ``pair_samples`` random in-limit configurations (plus the
     open pose); ``pair_samples = 0`` keeps every pair of non-adjacent links.
-    ``compile = True`` runs the self-collision kernel's forward through ``torch.compile``
+    ``compile = True`` runs the self-collision kernel through ``torch.compile``
     (opt-in: needs a C++ compiler, compiles on first use; same values as the eager path).
     """
 
