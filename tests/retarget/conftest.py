@@ -49,6 +49,10 @@ def _facing(n: torch.Tensor) -> torch.Tensor:
 
 @pytest.fixture(scope="session")
 def grasp_set() -> HumanGraspSet:
+    return make_grasp_set()
+
+
+def make_grasp_set() -> HumanGraspSet:
     """Three rows around an apple-sized object at the origin: one right hand and a bimanual pair."""
     sides = ("right", "right", "left")
     dirs = torch.tensor([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, -1.0, 0.0]], dtype=torch.float64)

@@ -463,6 +463,7 @@ def save_geort(gmap: GeoRTMap, path: str | Path) -> Path:
     tmp = Path(name)
     try:
         torch.save(payload, tmp)
+        tmp.chmod(0o644)  # mkstemp makes it private; a checkpoint is package data
         tmp.replace(path)
     finally:
         tmp.unlink(missing_ok=True)
