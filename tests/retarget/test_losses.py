@@ -51,7 +51,7 @@ def test_chamfer_matches_brute_force_and_its_gradient(gen: torch.Generator) -> N
         want += d2.min(1).mean() + d2.min(0).mean()
     x.requires_grad_(True)
     got = losses.chamfer_loss(x, cloud)
-    assert np.isclose(float(got), want, rtol=1e-12)
+    assert np.isclose(float(got.detach()), want, rtol=1e-12)
     (g,) = torch.autograd.grad(got, x)
     # finite differences (nearest neighbours do not change for small steps at random points)
     eps = 1e-6

@@ -65,9 +65,14 @@ def pinch_ok(frames: torch.Tensor, result: RetargetResult, hand: HandModel) -> t
 def bench_frames(
     hand: HandModel, gmap: GeoRTMap, frames: torch.Tensor, config: RetargetConfig | None = None
 ) -> BenchReport:
-    """Retarget ``frames`` (N, 21, 3) in one batch and measure it (:class:`BenchReport`)."""
+    """Retarget ``frames`` (N, 21, 3) in one batch and measure it (:class:`BenchReport`).
+
+    A warm-up call on the first 4 frames builds the per-hand caches (the solver's capsule
+    pairs) first, so ``frames_per_second`` is the steady-state throughput.
+    """
     check_keypoints(frames, "frames")
     cfg = config or RetargetConfig()
+    retarget_keypoints(hand, gmap, frames[:4], cfg)
     res = retarget_keypoints(hand, gmap, frames, cfg)
     seed_only = retarget_keypoints(
         hand, gmap, frames, dataclasses.replace(cfg, iterations=0, lambda_self=0.0)

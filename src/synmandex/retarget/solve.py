@@ -17,7 +17,10 @@ For each frame of human keypoints ``X_H`` (N, 21, 3), in any frame ``input``:
    :mod:`synmandex.retarget.jacobian`, joints clamped into their limits after each step):
    first ``iterations`` steps without ``L_self`` on every frame, then up to ``self_passes``
    rounds of ``self_iterations`` steps with it on the frames whose smallest capsule-pair
-   distance is below ``margin / 2`` (most frames never need it, and it is the costly term).
+   distance is below 0 (most frames never need it, and it is the costly term). An extra
+   pinch term (not in the paper's eq. ``retarget``; GeoRT's pinch criterion) adds
+   ``lambda_pinch max(0, |r_i - r_j| - pinch_robot_m)^2`` for every thumb-finger pair whose
+   human fingertips are closer than ``pinch_human_m``.
 4. **Relax** (:func:`relax_open`): ``theta_open = theta + relax (q_open - theta)`` on every
    joint that closes the hand (non-zero ``closing_direction``); other joints and the wrist
    pose are kept. This is the open pre-grasp handed to the grasp optimiser.
@@ -61,13 +64,16 @@ class RetargetConfig(Config):
     """Settings of :func:`retarget_keypoints` (defaults documented in docs/retarget.md)."""
 
     iterations: int = 12
-    self_iterations: int = 8
+    self_iterations: int = 10
     damping: float = 1e-3
     lambda_psi: float = 0.5
     lambda_self: float = 10000.0
     self_margin_m: float = 0.002
     self_pairs: int = 8
-    self_passes: int = 2
+    self_passes: int = 3
+    lambda_pinch: float = 1000.0
+    pinch_human_m: float = 0.02
+    pinch_robot_m: float = 0.015
     w_tip: float = 5.0
     w_wrist: float = 0.2
     scale: float | None = None
@@ -85,7 +91,7 @@ class RetargetConfig(Config):
         if not (isinstance(self.self_pairs, int) and self.self_pairs >= 1):
             raise ConfigError(f"self_pairs must be an integer >= 1, got self_pairs={self.self_pairs!r}")
         require_positive("damping", self.damping)
-        for name in ("lambda_psi", "lambda_self", "self_margin_m", "w_tip", "w_wrist"):
+        for name in ("lambda_psi", "lambda_self", "self_margin_m", "w_tip", "w_wrist", "lambda_pinch"):
             require_non_negative(name, getattr(self, name))
         if self.scale is not None:
             require_positive("scale", self.scale)
@@ -208,7 +214,22 @@ class _Problem(NamedTuple):
     lower: torch.Tensor  # (J,)
     upper: torch.Tensor  # (J,)
     pairs: CapsulePairs
+    tip: torch.Tensor  # (F,) fingertip rows among the M matched keypoints
+    pinch_pairs: torch.Tensor  # (S, 2) long, pairs of positions in ``tip``
+    pinch_mask: torch.Tensor  # (N, S) float, 1 where the human fingertips pinch
     cfg: RetargetConfig
+
+
+def _pinch_residual(pb: _Problem, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Pinch residuals ``sqrt(lambda_pinch) max(0, |r_i - r_j| - tau_R)`` (cm) on the human
+    pinch pairs, (N, S), their unit directions (N, S, 3) and active mask (N, S)."""
+    i = pb.tip[pb.pinch_pairs[:, 0]]
+    j = pb.tip[pb.pinch_pairs[:, 1]]
+    gap = (x[:, i] - x[:, j]) * 100.0  # (N, S, 3) cm
+    dist = gap.norm(dim=-1).clamp_min(1e-9)  # (N, S)
+    active = pb.pinch_mask * (dist > pb.cfg.pinch_robot_m * 100.0).to(dist.dtype)
+    res = pb.cfg.lambda_pinch**0.5 * active * (dist - pb.cfg.pinch_robot_m * 100.0)
+    return res, gap / dist[..., None], active
 
 
 def _self_residual(pb: _Problem, fk: HandFK, with_jacobian: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
@@ -258,6 +279,13 @@ def _point_jacobian(fk: HandFK, points: torch.Tensor, link: torch.Tensor, buf: J
     return flat.reshape(N, K, 3, -1)
 
 
+def _pinch_mask(keypoints: torch.Tensor, corr: Correspondence, tau_m: float) -> torch.Tensor:
+    """(N, S) 1 where the human fingertips of a pinch pair are closer than ``tau_m``."""
+    tips = keypoints[:, corr.tip_human.to(keypoints.device)]  # (N, F, 3)
+    i, j = corr.pinch_pairs[:, 0], corr.pinch_pairs[:, 1]
+    return ((tips[:, i] - tips[:, j]).norm(dim=-1) < tau_m).to(keypoints.dtype)
+
+
 def _self_min(hand: HandModel, pairs: CapsulePairs, fk: HandFK) -> torch.Tensor:
     """(N,) smallest distance over ``pairs`` (the solver's own, cheaper self-collision check)."""
     caps = hand.capsules(fk)
@@ -275,6 +303,8 @@ def _evaluate(
     fk = pb.hand.forward_kinematics(theta, make_transform(R, t), limits="ignore")
     r = fk.keypoints[:, pb.ridx] * 100.0 - pb.target_cm  # (N, M, 3)
     cost = (r.square().sum(-1) * pb.w).sum(-1) + pb.cfg.lambda_psi * (theta - pb.theta0).square().sum(-1)
+    if pb.cfg.lambda_pinch > 0:
+        cost = cost + _pinch_residual(pb, fk.keypoints[:, pb.ridx])[0].square().sum(-1)
     if use_self:
         r_self, _ = _self_residual(pb, fk, with_jacobian=False)  # (N, K)
         cost = cost + r_self.square().sum(-1)
@@ -311,6 +341,14 @@ def _lm(
         Jac = torch.cat([J_q, J_w, J_t], dim=-1) * 100.0 * sw  # (N, M, 3, J + 6)
         Jac = Jac.reshape(N, -1, J + 6)  # (N, 3M, J + 6)
         rw = (r[..., None] * sw).reshape(N, -1)  # (N, 3M)
+        if pb.cfg.lambda_pinch > 0:
+            r_p, n_p, act_p = _pinch_residual(pb, x)  # (N, S), (N, S, 3), (N, S)
+            i = pb.tip[pb.pinch_pairs[:, 0]]
+            j = pb.tip[pb.pinch_pairs[:, 1]]
+            dJ = (n_p[..., None] * (J_q[:, i] - J_q[:, j])).sum(-2)  # (N, S, J) cm per rad / 100
+            J_p = pb.cfg.lambda_pinch**0.5 * 100.0 * act_p[..., None] * dJ  # (N, S, J)
+            Jac = torch.cat([Jac, torch.cat([J_p, J_p.new_zeros(N, J_p.shape[1], 6)], -1)], 1)
+            rw = torch.cat([rw, r_p], 1)
         if use_self:
             r_self, J_self = _self_residual(pb, fk, with_jacobian=True)  # (N, K), (N, K, J)
             assert J_self is not None
@@ -378,6 +416,9 @@ def retarget_keypoints(
         lower=hand.lower.to(dev, dt),
         upper=hand.upper.to(dev, dt),
         pairs=capsule_pairs(hand),
+        tip=corr.tip_in_matched.to(dev),
+        pinch_pairs=corr.pinch_pairs.to(dev),
+        pinch_mask=_pinch_mask(kp, corr, cfg.pinch_human_m),
         cfg=cfg,
     )
     with torch.no_grad():
@@ -388,10 +429,12 @@ def retarget_keypoints(
         # second pass with the self-collision residuals, on the frames that need it
         self_d = _self_min(hand, pb.pairs, hand.forward_kinematics(theta))
         for _ in range(cfg.self_passes if cfg.lambda_self > 0 else 0):
-            rows = torch.nonzero(self_d < cfg.self_margin_m / 2).flatten()
+            rows = torch.nonzero(self_d < 0).flatten()
             if rows.numel() == 0:
                 break
-            sub = pb._replace(target_cm=pb.target_cm[rows], theta0=pb.theta0[rows])
+            sub = pb._replace(
+                target_cm=pb.target_cm[rows], theta0=pb.theta0[rows], pinch_mask=pb.pinch_mask[rows]
+            )
             th_r, R_r, t_r = _lm(sub, theta[rows], R[rows], t[rows], use_self=True)
             theta[rows], R[rows], t[rows] = th_r, R_r, t_r
             self_d[rows] = _self_min(hand, pb.pairs, hand.forward_kinematics(th_r))
