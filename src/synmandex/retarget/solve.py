@@ -283,7 +283,8 @@ def _pinch_mask(keypoints: torch.Tensor, corr: Correspondence, tau_m: float) -> 
     """(N, S) 1 where the human fingertips of a pinch pair are closer than ``tau_m``."""
     tips = keypoints[:, corr.tip_human.to(keypoints.device)]  # (N, F, 3)
     i, j = corr.pinch_pairs[:, 0], corr.pinch_pairs[:, 1]
-    return ((tips[:, i] - tips[:, j]).norm(dim=-1) < tau_m).to(keypoints.dtype)
+    mask: torch.Tensor = ((tips[:, i] - tips[:, j]).norm(dim=-1) < tau_m).to(keypoints.dtype)
+    return mask
 
 
 def _self_min(hand: HandModel, pairs: CapsulePairs, fk: HandFK) -> torch.Tensor:
