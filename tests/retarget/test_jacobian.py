@@ -66,3 +66,44 @@ def test_capsule_pairs_cover_the_hand_self_collision(xhand: HandModel, gen: torc
     close = theirs < 0.005
     assert bool(close.any())
     assert bool((ours[close] <= theirs[close] + 1e-9).all())
+
+
+def test_capsule_distance_gradient_matches_finite_differences(xhand: HandModel, gen: torch.Generator) -> None:
+    """The self-collision residual's joint gradient: n^T (dc_i/dq - dc_j/dq) with the closest
+    points held on their links (as in ``solve._self_residual``) against central differences."""
+    buf = joint_buffers(xhand)
+    pairs = capsule_pairs(xhand)
+    k = torch.arange(0, pairs.i.numel(), 37)  # a spread of pairs
+    i, j = pairs.i[k], pairs.j[k]
+
+    def dist(q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, object]:
+        fk = xhand.forward_kinematics(q, limits="ignore")
+        caps = xhand.capsules(fk)
+        ci, cj = segment_closest_points(caps.a[:, i], caps.b[:, i], caps.a[:, j], caps.b[:, j])
+        return (ci - cj).norm(dim=-1) - caps.radius[i] - caps.radius[j], ci, cj, fk
+
+    q = xhand.sample_q(2, gen)
+    _, ci, cj, fk = dist(q)
+    n = (ci - cj) / (ci - cj).norm(dim=-1, keepdim=True)  # (B, S, 3)
+    S = k.numel()
+    Ji = keypoint_jacobian(
+        fk.T_world_link.repeat_interleave(S, 0),
+        ci.reshape(-1, 1, 3),
+        pairs.link_i[k].repeat(2),
+        buf,
+        per_row=True,
+    ).reshape(2, S, 3, -1)
+    Jj = keypoint_jacobian(
+        fk.T_world_link.repeat_interleave(S, 0),
+        cj.reshape(-1, 1, 3),
+        pairs.link_j[k].repeat(2),
+        buf,
+        per_row=True,
+    ).reshape(2, S, 3, -1)
+    grad = (n[..., None] * (Ji - Jj)).sum(-2)  # (B, S, J)
+    eps = 1e-6
+    for jj in range(xhand.num_joints):
+        dq = torch.zeros_like(q)
+        dq[:, jj] = eps
+        fd = (dist(q + dq)[0] - dist(q - dq)[0]) / (2 * eps)  # (B, S)
+        torch.testing.assert_close(grad[..., jj], fd, atol=1e-6, rtol=1e-4)
