@@ -104,3 +104,4 @@ def test_close_to_contact_stops_at_the_surface(xhand: HandModel) -> None:
     fk = xhand.forward_kinematics(closed.hands[0].q, closed.hands[0].T_object_wrist)
     d = problem.sdf.query(xhand.surface_points(fk).points).sdf  # (1, P)
     assert float(d.min()) > -0.004  # stopped at contact (2 mm band, 4 bisections), not through it
+    assert float(xhand.self_collision_distance(fk).min()) > -0.002  # fingers stop at self-contact too

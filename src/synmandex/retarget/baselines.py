@@ -49,6 +49,7 @@ class FingerGroups(NamedTuple):
 
     joint_finger: torch.Tensor  # (J,) long finger of each closing joint, -1 for none
     point_finger: torch.Tensor  # (P,) long finger of each surface point, -1 for the palm
+    pair_fingers: torch.Tensor  # (pairs, F) bool, fingers of each self-collision link pair
 
 
 def finger_groups(hand: HandModel) -> FingerGroups:
@@ -66,7 +67,13 @@ def finger_groups(hand: HandModel) -> FingerGroups:
         for i, j in enumerate(hand.tree.movable_joints)
     ]
     point_finger = [link_finger[hand.link_names[int(lk)]] for lk in hand.surface_link_index]
-    return FingerGroups(torch.tensor(joint_finger), torch.tensor(point_finger))
+    F = len(hand.fingertip_links)
+    pair_fingers = torch.zeros(len(hand.self_collision_pairs), F, dtype=torch.bool)
+    for row, (a, b) in enumerate(hand.self_collision_pairs):
+        for f in (link_finger[a], link_finger[b]):
+            if f >= 0:
+                pair_fingers[row, f] = True
+    return FingerGroups(torch.tensor(joint_finger), torch.tensor(point_finger), pair_fingers)
 
 
 def _finger_clearance(
@@ -75,8 +82,9 @@ def _finger_clearance(
     T_object_wrist: torch.Tensor,
     q: torch.Tensor,
     problem: GraspProblem,
-) -> torch.Tensor:
-    """(B, F) smallest object (and table) signed distance of each finger's surface points."""
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, F) smallest object (and table) signed distance of each finger's surface points, and
+    (B, F) bool: the finger is in a self-colliding link pair."""
     fk: HandFK = hand.forward_kinematics(q, T_object_wrist, limits="clamp")
     pts = hand.surface_points(fk).points  # (B, P, 3)
     d = problem.sdf.query(pts).sdf  # (B, P)
@@ -88,7 +96,9 @@ def _finger_clearance(
     out = []
     for f in range(F):
         out.append(d[:, pf == f].min(dim=1).values)
-    return torch.stack(out, dim=1)  # (B, F)
+    overlap = hand.self_collision_distance(fk) < 0  # (B, pairs)
+    self_hit = (overlap[:, :, None] & groups.pair_fingers.to(overlap.device)[None]).any(dim=1)  # (B, F)
+    return torch.stack(out, dim=1), self_hit  # (B, F) each
 
 
 def _closed(hand: HandModel, groups: FingerGroups, q: torch.Tensor, s: torch.Tensor) -> torch.Tensor:
@@ -108,8 +118,10 @@ def close_to_contact(
     Steps, per hand: for ``levels`` closing amounts ``s`` in [0, 1] (a finger's closing
     joints move by ``s * closing_direction * (upper - lower)``, clamped), the smallest signed
     distance of each finger's surface points to the object and the table; each finger stops
-    at the first level where it is within ``contact_m``, refined by ``bisections`` between
-    that level and the one before (fingers that never touch close fully). The wrist is kept.
+    at the first level where it is within ``contact_m`` or is part of an overlapping
+    self-collision link pair (a finger curling into the palm or another finger), refined by
+    ``bisections`` between that level and the one before (fingers that never stop close
+    fully). The wrist is kept.
 
     Returns:
         A new ``GraspState`` with the closed joints (active regions kept).
@@ -127,16 +139,18 @@ def close_to_contact(
             hit = torch.full((B, F), cfg.levels - 1, dtype=torch.long, device=q.device)
             found = torch.zeros(B, F, dtype=torch.bool, device=q.device)
             for k, s in enumerate(levels):
-                clear = _finger_clearance(hand, groups, T, _closed(hand, groups, q, s.expand(B, F)), problem)
-                new = (clear <= cfg.contact_m) & ~found
+                clear, self_hit = _finger_clearance(
+                    hand, groups, T, _closed(hand, groups, q, s.expand(B, F)), problem
+                )
+                new = ((clear <= cfg.contact_m) | self_hit) & ~found
                 hit[new] = k
                 found |= new
             hi = levels[hit]  # (B, F)
             lo = torch.where(found, levels[(hit - 1).clamp_min(0)], hi)
             for _ in range(cfg.bisections):
                 mid = 0.5 * (lo + hi)
-                clear = _finger_clearance(hand, groups, T, _closed(hand, groups, q, mid), problem)
-                touch = clear <= cfg.contact_m
+                clear, self_hit = _finger_clearance(hand, groups, T, _closed(hand, groups, q, mid), problem)
+                touch = (clear <= cfg.contact_m) | self_hit
                 hi = torch.where(found & touch, mid, hi)
                 lo = torch.where(found & ~touch, mid, lo)
             q_new = _closed(hand, groups, q, hi)
