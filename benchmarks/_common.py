@@ -33,15 +33,23 @@ def machine() -> dict[str, Any]:
     }
 
 
-def best_of(fn: Callable[[], object], repeats: int = 5, warmup: int = 1) -> float:
-    """Best wall time in seconds of ``fn`` over ``repeats`` runs after ``warmup`` runs."""
+def best_of(
+    fn: Callable[[], object],
+    repeats: int = 5,
+    warmup: int = 1,
+    clock: Callable[[], float] = time.perf_counter,
+) -> float:
+    """Best time in seconds of ``fn`` over ``repeats`` runs after ``warmup`` runs.
+
+    ``clock`` is wall time by default; ``time.process_time`` gives the process's CPU time.
+    """
     for _ in range(warmup):
         fn()
     best = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 

@@ -27,6 +27,7 @@ from synmandex.objects import (
     mass_properties,
     prepare_mesh,
     stable_poses,
+    trilinear_sdf,
 )
 
 
@@ -96,7 +97,9 @@ def queries() -> dict[str, float]:
     """10^6 SDF + gradient queries on the mug's grid, as (B=500, P=2000, 3), best of several.
 
     Measured with one torch thread and with the default thread count (on a shared, busy
-    two-core machine two threads can be much slower than one), and through torch.compile.
+    two-core machine two threads can be much slower than one), for the default query, the
+    reference kernel ``trilinear_sdf`` it replaced, and through torch.compile. ``*_cpu_s``
+    is the process CPU time of the best run (less sensitive to other jobs on the machine).
     """
     grid = build_sdf_grid(build_object("mug").mesh)
     gen = torch.Generator().manual_seed(0)
@@ -105,6 +108,10 @@ def queries() -> dict[str, float]:
     p64 = p32.double()
     grid.query(p32[:1])
     grid.query(p64[:1])
+    corners, origin = grid._buffers(p32.device, p32.dtype)
+
+    def reference() -> None:
+        trilinear_sdf(corners, grid.shape, origin, grid.spacing_m, p32)
 
     def fwd_bwd() -> None:
         x = p32.clone().requires_grad_(True)
@@ -116,6 +123,13 @@ def queries() -> dict[str, float]:
     for nt in sorted({1, threads}):
         torch.set_num_threads(nt)
         out[f"float32_s_{nt}thr"] = round(best_of(lambda: grid.query(p32), repeats=10), 4)
+        out[f"float32_cpu_s_{nt}thr"] = round(
+            best_of(lambda: grid.query(p32), repeats=10, clock=time.process_time), 4
+        )
+        out[f"float32_reference_s_{nt}thr"] = round(best_of(reference, repeats=5), 4)
+        out[f"float32_reference_cpu_s_{nt}thr"] = round(
+            best_of(reference, repeats=5, clock=time.process_time), 4
+        )
         out[f"float64_s_{nt}thr"] = round(best_of(lambda: grid.query(p64), repeats=5), 4)
         out[f"float32_forward_backward_s_{nt}thr"] = round(best_of(fwd_bwd, repeats=5), 4)
     torch.set_num_threads(1)

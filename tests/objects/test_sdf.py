@@ -9,6 +9,7 @@ import trimesh
 
 from synmandex.errors import ShapeError
 from synmandex.objects import SDFConfig, SDFGrid, build_object, build_sdf_grid, check_sdf, class_names
+from synmandex.objects import sdf as sdf_module
 from synmandex.objects.sdf import corner_table, trilinear_sdf
 
 
@@ -116,3 +117,58 @@ def test_compiled_query_matches_eager(gen: torch.Generator) -> None:
     torch.testing.assert_close(fast.sdf, eager.sdf)
     # gradients are ~100 here (unit values over 1 cm); fused float32 arithmetic rounds differently
     torch.testing.assert_close(fast.grad, eager.grad, rtol=1e-5, atol=1e-4)
+
+
+def _reference(grid: SDFGrid, p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    q = trilinear_sdf(
+        corner_table(grid.values.to(p.dtype)), grid.shape, grid.origin_object.to(p.dtype), grid.spacing_m, p
+    )
+    return q.sdf, q.grad
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_fast_query_matches_the_reference_kernel_inside_and_outside(
+    gen: torch.Generator, dtype: torch.dtype, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(sdf_module, "_CPU_BLOCK", 1000)  # several blocks, one partial
+    values = 0.05 * torch.randn(30, 25, 20, generator=gen)
+    grid = SDFGrid(values, torch.tensor([-0.03, 0.01, -0.02], dtype=torch.float64), 0.003)
+    lo, hi = grid.origin_object.to(dtype), grid.upper_object.to(dtype)
+    # a third of the points outside the box, some beyond two faces at once; several blocks
+    p = lo - 0.2 * (hi - lo) + 1.4 * (hi - lo) * torch.rand(3, 2_500, 3, generator=gen, dtype=dtype)
+    q = grid.query(p)
+    s_ref, g_ref = _reference(grid, p)
+    assert q.sdf.shape == (3, 2_500)
+    assert q.grad.shape == (3, 2_500, 3)
+    torch.testing.assert_close(q.sdf, s_ref, atol=1e-6 if dtype == torch.float32 else 1e-12, rtol=0)
+    # gradients are O(1); float32 rounding of the cell polynomial differs from the lerps
+    torch.testing.assert_close(q.grad, g_ref, atol=2e-4 if dtype == torch.float32 else 1e-9, rtol=0)
+
+
+def test_fast_query_backward_matches_reference_autograd_and_gradcheck(gen: torch.Generator) -> None:
+    values = torch.randn(6, 5, 7, generator=gen, dtype=torch.float64)
+    grid = SDFGrid(values, torch.zeros(3, dtype=torch.float64), 0.02)
+    p = torch.rand(2, 40, 3, generator=gen, dtype=torch.float64) * 0.16 - 0.02  # in and out of the box
+    w_s = torch.randn(2, 40, generator=gen, dtype=torch.float64)
+    w_g = torch.randn(2, 40, 3, generator=gen, dtype=torch.float64)
+
+    def loss(q_sdf: torch.Tensor, q_grad: torch.Tensor) -> torch.Tensor:
+        return (w_s * q_sdf).sum() + (w_g * q_grad).sum()
+
+    x = p.clone().requires_grad_(True)
+    (g_fast,) = torch.autograd.grad(loss(*grid.query(x)), x)
+    x = p.clone().requires_grad_(True)
+    (g_ref,) = torch.autograd.grad(loss(*_reference(grid, x)), x)
+    torch.testing.assert_close(g_fast, g_ref)
+    # and against finite differences, through both outputs
+    pts = (torch.rand(12, 3, generator=gen, dtype=torch.float64) * 0.14 - 0.01).requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda y: tuple(grid.query(y)), (pts,), eps=1e-7, atol=1e-5)
+
+
+def test_fast_query_handles_empty_and_non_finite_points() -> None:
+    grid = SDFGrid(torch.zeros(3, 3, 3), torch.zeros(3, dtype=torch.float64), 0.01)
+    q = grid.query(torch.zeros(0, 3))
+    assert q.sdf.shape == (0,)
+    assert q.grad.shape == (0, 3)
+    q = grid.query(torch.tensor([[1e30, 0.0, 0.0]]))
+    assert torch.isfinite(q.grad).all()

@@ -31,7 +31,15 @@ from synmandex.objects.mass import CanonicalFrame, MassProperties, canonical_fra
 from synmandex.objects.metadata import FunctionalMetadata, FunctionalPart
 from synmandex.objects.mjcf import MjcfObject, object_mjcf, object_scene_xml
 from synmandex.objects.prepare import PreparedObject, prepare_mesh
-from synmandex.objects.sdf import SDFCheck, SDFGrid, SDFQuery, build_sdf_grid, check_sdf, trilinear_sdf
+from synmandex.objects.sdf import (
+    SDFCheck,
+    SDFGrid,
+    SDFQuery,
+    build_sdf_grid,
+    check_sdf,
+    fast_trilinear_sdf,
+    trilinear_sdf,
+)
 from synmandex.objects.stable import StablePose, stable_poses
 
 
@@ -111,6 +119,7 @@ __all__ = [
     "class_names",
     "convex_decomposition",
     "demo_names",
+    "fast_trilinear_sdf",
     "get_class",
     "is_mesh_path",
     "load_mesh",
