@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +20,7 @@ from synmandex.sim import (
     SimConfig,
     SimObject,
     scene_xml,
+    shutdown_pool,
     validate_records,
     validate_report,
 )
@@ -53,6 +56,21 @@ def test_pool_gives_the_same_verdicts(
     one = validate_records(records, "six-dir", workers=1, objects={"cyl": cylinder})
     two = validate_records(records, "six-dir", workers=2, objects={"cyl": cylinder}, chunks_per_worker=2)
     assert one == two
+    # the pool is kept between calls; its workers' cached scenes change nothing
+    again = validate_records(records[::-1], "six-dir", workers=2, objects={"cyl": cylinder})
+    assert again == two[::-1]
+    shutdown_pool()
+
+
+def test_worker_side_imports_no_torch() -> None:
+    code = (
+        "import sys\n"
+        "from synmandex.sim.worker import run_chunk\n"
+        "from synmandex.sim import GraspRecord, SimConfig, get_protocol\n"
+        "get_protocol('six-dir'); get_protocol('lift')\n"
+        "assert 'torch' not in sys.modules, sorted(m for m in sys.modules if m.startswith('synmandex'))\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
 
 
 def test_unknown_protocol_and_bad_config(power_grasp: GraspRecord) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from synmandex.errors import ConfigError
 from synmandex.hands import HandModel
 from synmandex.sim.record import GraspRecord, HandGrasp, squeeze_direction
 from synmandex.sim.scene import Scene, pose7
@@ -32,12 +33,15 @@ def close_until_contact(
     Other hands of the scene stay open at their current records' poses (they are placed at
     the same wrist pose if none was set; pass a one-hand scene for the usual case).
     """
-    hand: HandModel = scene.hands[hand_index]
+    models = [h for h in scene.hands if isinstance(h, HandModel)]
+    if len(models) != len(scene.hands):
+        raise ConfigError("close_until_contact needs a Scene built from HandModels (limits and open poses)")
+    hand = models[hand_index]
     lo, hi = hand.lower.numpy(), hand.upper.numpy()
     q_open = hand.q_open.numpy().astype(np.float64)
     q_target = np.clip(q_open + 4.0 * squeeze_direction(hand), lo, hi)
     hands = []
-    for i, h in enumerate(scene.hands):
+    for i, h in enumerate(models):
         qo = h.q_open.numpy().astype(np.float64)
         T = np.asarray(T_world_wrist, dtype=np.float64) if i == hand_index else np.eye(4)
         hands.append(HandGrasp(h.name, T, T, T, qo, qo, qo))
@@ -50,7 +54,7 @@ def close_until_contact(
     steps = max(1, round(close_s / scene.model.opt.timestep))
     for i in range(steps):
         t = min(1.0, 2.0 * (i + 1) / steps)  # ramp over the first half, then let it stall
-        q = [h.q_open.numpy() for h in scene.hands]
+        q = [h.q_open.numpy() for h in models]
         q[hand_index] = (1 - t) * q_open + t * q_target
         scene.set_targets(wrist7, q)
         scene.step()

@@ -3,15 +3,21 @@
 :func:`validate_records` groups the records by (object, hands), builds each scene's MJCF once
 in the calling process, and sends chunks of records with their scene to worker processes
 (``spawn`` start method, so it is safe under any parent and on every platform). A worker
-compiles each scene once and caches it; every grasp starts from :meth:`Scene.reset`, so a
-verdict depends only on its record, the scene and the config: results are identical for any
-number of workers and any chunking, and come back in input order.
+runs :func:`synmandex.sim.worker.run_chunk`, which compiles each scene once and caches it;
+every grasp starts from :meth:`Scene.reset`, so a verdict depends only on its record, the
+scene and the config: results are identical for any number of workers and any chunking, and
+come back in input order.
+
+Start-up: the pool is started on first use and kept for the process (:func:`shutdown_pool`
+ends it; it also ends at exit). Workers import no torch (the worker side of ``synmandex.sim``
+is torch-free), but ``spawn`` re-imports the parent's main script in each worker: a script
+that imports torch at its top level makes every worker pay that import once.
 """
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
-import hashlib
 import math
 import multiprocessing
 import os
@@ -26,10 +32,11 @@ from synmandex.hands import HandModel, get_hand
 from synmandex.sim.config import SimConfig
 from synmandex.sim.protocol import Verdict, get_protocol, protocol_scene_flags
 from synmandex.sim.record import GraspRecord, SimObject
-from synmandex.sim.scene import Scene, scene_xml
+from synmandex.sim.scene import HandNames, scene_xml
+from synmandex.sim.worker import run_chunk
 
 _HANDS: dict[str, HandModel] = {}
-_SCENES: dict[str, Scene] = {}
+_POOL: list[tuple[int, ProcessPoolExecutor]] = []
 
 
 def _hand(name: str) -> HandModel:
@@ -38,27 +45,23 @@ def _hand(name: str) -> HandModel:
     return _HANDS[name]
 
 
-def _scene(xml: str, hand_names: tuple[str, ...]) -> Scene:
-    key = hashlib.sha256(xml.encode()).hexdigest()
-    if key not in _SCENES:
-        if len(_SCENES) > 16:  # keep a worker's memory bounded over many objects
-            _SCENES.clear()
-        _SCENES[key] = Scene(xml, [_hand(n) for n in hand_names])
-    return _SCENES[key]
+def _pool(workers: int) -> ProcessPoolExecutor:
+    """The process pool of ``workers`` workers, started once and reused."""
+    if _POOL and _POOL[0][0] != workers:
+        shutdown_pool()
+    if not _POOL:
+        ctx = multiprocessing.get_context("spawn")
+        _POOL.append((workers, ProcessPoolExecutor(max_workers=workers, mp_context=ctx)))
+    return _POOL[0][1]
 
 
-def _run_chunk(
-    xml: str, hand_names: tuple[str, ...], records: Sequence[GraspRecord], protocol: str, config: SimConfig
-) -> list[Verdict]:
-    scene = _scene(xml, hand_names)
-    run = get_protocol(protocol)
-    return [run(scene, r, config) for r in records]
+def shutdown_pool() -> None:
+    """Stop the validation worker processes (a later validation starts new ones)."""
+    while _POOL:
+        _POOL.pop()[1].shutdown(wait=True, cancel_futures=True)
 
 
-def _init_worker() -> None:
-    import torch
-
-    torch.set_num_threads(1)
+atexit.register(shutdown_pool)
 
 
 def resolve_object(name: str) -> SimObject:
@@ -114,7 +117,7 @@ def validate_records(
         for h in r.hands:
             h.check(_hand(h.hand).num_joints)
         groups.setdefault((r.object, names), []).append(i)
-    tasks: list[tuple[str, tuple[str, ...], list[int]]] = []
+    tasks: list[tuple[str, tuple[HandNames, ...], list[int]]] = []
     total_chunks = max(1, n_workers * chunks_per_worker)
     size = max(1, math.ceil(len(records) / total_chunks))
     resolved: dict[str, SimObject] = dict(objects or {})
@@ -122,17 +125,21 @@ def validate_records(
         if obj_name not in resolved:
             resolved[obj_name] = resolve_object(obj_name)
         xml = scene_xml(resolved[obj_name], [_hand(n) for n in names], cfg, table=table, gravity=gravity)
-        tasks += [(xml, names, idx[k : k + size]) for k in range(0, len(idx), size)]
+        layouts = tuple(HandNames.of(_hand(n)) for n in names)
+        tasks += [(xml, layouts, idx[k : k + size]) for k in range(0, len(idx), size)]
     out: list[Verdict | None] = [None] * len(records)
     if n_workers == 1 or (len(tasks) == 1 and len(records) < 8):
-        results = [_run_chunk(x, n, [records[i] for i in idx], protocol, cfg) for x, n, idx in tasks]
+        results = [run_chunk(x, h, [records[i] for i in idx], protocol, cfg) for x, h, idx in tasks]
     else:
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_init_worker) as pool:
+        pool = _pool(n_workers)
+        try:
             futures = [
-                pool.submit(_run_chunk, x, n, [records[i] for i in idx], protocol, cfg) for x, n, idx in tasks
+                pool.submit(run_chunk, x, h, [records[i] for i in idx], protocol, cfg) for x, h, idx in tasks
             ]
             results = [f.result() for f in futures]
+        except BaseException:
+            shutdown_pool()  # a broken or interrupted pool is not reused
+            raise
     for (_, _, idx), verdicts in zip(tasks, results, strict=True):
         for i, v in zip(idx, verdicts, strict=True):
             out[i] = v

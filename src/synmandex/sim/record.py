@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from synmandex.errors import DescriptionError, NonFiniteError, ShapeError
-from synmandex.hands import HandModel
-from synmandex.objects import ConvexPart, MassProperties, PreparedObject
 from synmandex.sim.config import DeriveConfig
+
+if TYPE_CHECKING:  # torch-free at run time: validation workers unpickle records without torch
+    from synmandex.hands import HandModel
+    from synmandex.objects import ConvexPart, MassProperties, PreparedObject
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,15 +18,17 @@ from __future__ import annotations
 import dataclasses
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from synmandex.errors import ConfigError, SimulationError
-from synmandex.hands import HandModel
-from synmandex.hands.mujoco_export import MujocoExportConfig, hand_to_mjcf
-from synmandex.objects import MassProperties, object_mjcf
 from synmandex.sim.config import SimConfig
 from synmandex.sim.record import GraspRecord, SimObject
+
+if TYPE_CHECKING:  # torch-free at run time, so that validation workers need no torch
+    from synmandex.hands import HandModel
+    from synmandex.objects import MassProperties
 
 OBJECT_BODY = "object"
 
@@ -58,6 +60,9 @@ def scene_xml(
         table: add a plane at z = 0 (the lift protocol).
         gravity: gravity -z on; hands are gravity-compensated either way.
     """
+    from synmandex.hands.mujoco_export import MujocoExportConfig, hand_to_mjcf
+    from synmandex.objects import object_mjcf
+
     names = [h.name for h in hands]
     if len(set(names)) != len(names):
         raise ConfigError(f"the hands of a scene must have distinct names, got {names}")
@@ -139,6 +144,33 @@ def _merge_hand(
             target.append(child)
 
 
+class HandLayout(Protocol):
+    """What a :class:`Scene` needs of a hand: its name and its link and joint names
+    (a :class:`~synmandex.hands.HandModel`, or a :class:`HandNames` without torch)."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def link_names(self) -> Sequence[str]: ...
+
+    @property
+    def joint_names(self) -> Sequence[str]: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class HandNames:
+    """A hand's name, link names (root first) and joint names: a picklable :class:`HandLayout`."""
+
+    name: str
+    link_names: tuple[str, ...]
+    joint_names: tuple[str, ...]
+
+    @classmethod
+    def of(cls, hand: HandLayout) -> HandNames:
+        return cls(hand.name, tuple(hand.link_names), tuple(hand.joint_names))
+
+
 @dataclasses.dataclass(frozen=True)
 class _HandIndex:
     mocap: int
@@ -159,7 +191,7 @@ class Scene:
         object_body: the object's body id; ``object_geoms`` its geom ids.
     """
 
-    def __init__(self, xml: str, hands: Sequence[HandModel]) -> None:
+    def __init__(self, xml: str, hands: Sequence[HandLayout]) -> None:
         import mujoco
 
         self._mj = mujoco
@@ -179,7 +211,7 @@ class Scene:
         self._geom_is_object = np.zeros(m.ngeom, bool)
         self._geom_is_object[self.object_geoms] = True
 
-    def _hand_index(self, hand: HandModel) -> _HandIndex:
+    def _hand_index(self, hand: HandLayout) -> _HandIndex:
         mujoco, m = self._mj, self.model
         mocap_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{hand.name}_mocap")
         root_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, hand.link_names[0])
