@@ -10,8 +10,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import torch
-
 
 def machine() -> dict[str, Any]:
     """Describe the machine a figure was measured on."""
@@ -24,6 +22,8 @@ def machine() -> dict[str, Any]:
                     break
     except OSError:
         pass
+    import torch  # here, not at the top: spawn workers re-import a benchmark's main script
+
     return {
         "cpu": cpu,
         "cores": os.cpu_count(),

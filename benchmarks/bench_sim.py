@@ -6,8 +6,12 @@ cores). Prints one JSON object; BENCHMARKS.md summarises it.
 Grasps: for library objects, the XHand approaches along random directions (palm towards the
 object's centre, random roll) until it touches, backs off 3 mm and closes in MuJoCo
 (``close_until_contact``): a mix of holding and failing grasps. The pass rate of the grasp
-optimiser's outputs (random init) is measured when ``synmandex.grasp`` is installed, or on
-the run folders under ``$SYNMANDEX_GRASP_RUNS``.
+optimiser's outputs (random init) is measured on ``GRASP_OBJECTS`` with
+``$SYNMANDEX_BENCH_GRASP_SEEDS`` seeds each (default 8), or on the run folders under
+``$SYNMANDEX_GRASP_RUNS``; ``SYNMANDEX_BENCH_GRASP_SEEDS=0`` skips it.
+
+Only light modules are imported at the top: the validation pool's ``spawn`` workers
+re-import this script, and should not import torch.
 """
 
 from __future__ import annotations
@@ -16,31 +20,42 @@ import dataclasses
 import os
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from _common import emit
-from synmandex.hands import get_hand
-from synmandex.objects import prepare
-from synmandex.sim import (
-    GraspRecord,
-    HandGrasp,
-    Scene,
-    SimConfig,
-    SimObject,
-    close_until_contact,
-    derive_hand_grasp,
-    find_runs,
-    load_run,
-    scene_xml,
-    validate_report,
-)
+
+# spawn workers re-import this script as ``__mp_main__``: keep them free of torch, which
+# ``synmandex.sim``'s parent-side names (hands, objects) import
+if __name__ != "__mp_main__":
+    from synmandex.sim import (
+        GraspRecord,
+        HandGrasp,
+        Scene,
+        SimConfig,
+        SimObject,
+        close_until_contact,
+        derive_hand_grasp,
+        find_runs,
+        load_run,
+        scene_xml,
+        shutdown_pool,
+        table_placement,
+        validate_records,
+        validate_report,
+    )
 
 OBJECTS = ("cylinder", "bottle", "box", "mug", "apple", "banana")
+GRASP_OBJECTS = ("cylinder", "mug", "box")
 
 
 def approach_grasps(name: str, n: int, seed: int) -> tuple[SimObject, list[GraspRecord]]:
+    from synmandex.hands import get_hand
+    from synmandex.objects import prepare
+
     hand = get_hand("xhand_right")
     obj = SimObject.from_prepared(prepare(name))
     scene = Scene(scene_xml(obj, [hand], SimConfig(), table=False, gravity=False), [hand])
@@ -86,9 +101,13 @@ def approach_grasps(name: str, n: int, seed: int) -> tuple[SimObject, list[Grasp
 def grasp_stage_pass_rates(workers: int) -> dict[str, object]:
     """Pass rates of the grasp optimiser's outputs (random init), per object."""
     env = os.environ.get("SYNMANDEX_GRASP_RUNS")
+    seeds = int(os.environ.get("SYNMANDEX_BENCH_GRASP_SEEDS", "8"))
     tmp = None
+    optimise_s: dict[str, float] = {}
     if env:
         root = Path(env)
+    elif seeds <= 0:
+        return {"available": False, "reason": "skipped (SYNMANDEX_BENCH_GRASP_SEEDS=0)"}
     else:
         try:
             import torch
@@ -99,20 +118,26 @@ def grasp_stage_pass_rates(workers: int) -> dict[str, object]:
             from synmandex.grasp.problem import build_grasp_problem
             from synmandex.grasp.records import save_grasps
             from synmandex.grasp.state import random_init
+            from synmandex.hands import get_hand
+            from synmandex.objects import prepare
         except ImportError as exc:
             return {"available": False, "reason": f"grasp optimiser not installed on this branch ({exc})"}
         tmp = tempfile.TemporaryDirectory()
         root = Path(tmp.name)
-        for name in OBJECTS[:4]:
+        torch.set_num_threads(1)
+        for name in GRASP_OBJECTS:
+            t0 = time.perf_counter()
             cfg = GraspConfig(seed=0)
             problem = build_grasp_problem([get_hand("xhand_right")], prepare(name), cfg, device="cpu")
-            result = optimize(problem, random_init(problem, 32, torch.Generator().manual_seed(0)))
+            result = optimize(problem, random_init(problem, seeds, torch.Generator().manual_seed(0)))
             save_grasps(
                 root / name.replace("/", "_"), problem, result, evaluate_grasps(problem, result.state)
             )
+            optimise_s[name] = round(time.perf_counter() - t0, 1)
     out: dict[str, object] = {
         "available": True,
-        "source": str(env or "synmandex.grasp, 32 seeds, random init"),
+        "source": str(env or f"synmandex.grasp, default GraspConfig, {seeds} seeds, random init, 1 thread"),
+        "optimise_s": optimise_s,
     }
     for valid_only in (False, True):
         records = [r for d in find_runs(root) for r in load_run(d, valid_only=valid_only).records]
@@ -124,6 +149,58 @@ def grasp_stage_pass_rates(workers: int) -> dict[str, object]:
         }
     if tmp is not None:
         tmp.cleanup()
+    return out
+
+
+def phase_step_costs(
+    records: Sequence[GraspRecord], protocol: str, objects: dict[str, SimObject]
+) -> dict[str, Any]:
+    """MuJoCo steps and CPU time per protocol phase, in this process (one worker).
+
+    ``Scene.step`` is wrapped to add its steps and CPU time to the phase in progress:
+    ``grasp`` (pre-grasp -> grasp), ``squeeze``, then ``load`` (six-dir: the six
+    disturbances; lift: the lift and hold). ``other_ms_per_grasp`` is the CPU time outside
+    ``mj_step`` (resets, state restores, Python).
+    """
+    import synmandex.sim.protocol as protocol_mod
+    from synmandex.sim.scene import Scene as SceneCls
+
+    phase = ["setup"]
+    acc: dict[str, list[float]] = {}
+    step0, interp0 = SceneCls.step, protocol_mod.interpolate_phase
+    segments = {"n": 0}
+
+    def step(self: Scene, n: int = 1) -> None:
+        t = time.process_time()
+        step0(self, n)
+        a = acc.setdefault(phase[0], [0.0, 0.0])
+        a[0] += n
+        a[1] += time.process_time() - t
+
+    def interp(*args: Any, **kwargs: Any) -> bool:
+        names = ("grasp", "squeeze")
+        phase[0] = names[segments["n"] % 2]
+        segments["n"] += 1
+        ok = interp0(*args, **kwargs)
+        phase[0] = "load"
+        return ok
+
+    SceneCls.step = step  # type: ignore[method-assign]
+    protocol_mod.interpolate_phase = interp
+    try:
+        c0 = time.process_time()
+        validate_records(records, protocol, workers=1, objects=objects)
+        total = time.process_time() - c0
+    finally:
+        SceneCls.step = step0  # type: ignore[method-assign]
+        protocol_mod.interpolate_phase = interp0
+    n = max(1, len(records))
+    out: dict[str, Any] = {
+        k: {"steps_per_grasp": round(v[0] / n, 1), "us_per_step": round(1e6 * v[1] / max(v[0], 1), 1)}
+        for k, v in acc.items()
+    }
+    out["cpu_ms_per_grasp"] = round(1e3 * total / n, 2)
+    out["other_ms_per_grasp"] = round(1e3 * (total - sum(v[1] for v in acc.values())) / n, 2)
     return out
 
 
@@ -142,7 +219,7 @@ def main() -> None:
         if protocol == "lift":  # on the table in the most stable pose; grasps from below fail
             recs = []
             for r in records:
-                T = np.asarray(prepare(r.object).stable_poses[0].T_table_object)
+                T = table_placement(r.object)
                 h = r.hands[0]
                 recs.append(
                     GraspRecord(r.object, T, (HandGrasp(h.hand, T @ h.T_world_wrist_pregrasp,
@@ -150,16 +227,24 @@ def main() -> None:
                                 h.q_pregrasp, h.q_grasp, h.q_squeeze),), r.source)
                 )  # fmt: skip
         validate_report(recs[:4], protocol, workers=1, objects=objects)  # warm caches
-        rep = validate_report(recs, protocol, workers=workers, objects=objects)
+        shutdown_pool()
+        rep = validate_report(recs, protocol, workers=workers, objects=objects)  # starts the pool
+        warm = validate_report(recs, protocol, workers=workers, objects=objects)  # pool kept
+        c0 = time.process_time()
         rep1 = validate_report(recs[::4], protocol, workers=1, objects=objects)
+        cpu1 = time.process_time() - c0
+        assert [v.passed for v in warm.verdicts] == [v.passed for v in rep.verdicts]
         results[protocol] = {
             "n": rep.n,
             "workers": workers,
             "seconds": round(rep.seconds, 2),
             "grasps_per_second": round(rep.n / rep.seconds, 1),
+            "grasps_per_second_warm_pool": round(warm.n / warm.seconds, 1),
             "grasps_per_second_1_worker": round(rep1.n / rep1.seconds, 1),
+            "grasps_per_cpu_second_1_worker": round(rep1.n / cpu1, 1),
             "pass_rate": round(rep.pass_rate, 4),
             "per_object": {k: v["pass_rate"] for k, v in rep.per_object().items()},
+            "step_cost": phase_step_costs(recs[::4], protocol, objects),
         }
     cfg = SimConfig()
     full = dataclasses.replace(cfg, six_dir=dataclasses.replace(cfg.six_dir, settle_speed_m_s=0.0))
@@ -182,6 +267,7 @@ def main() -> None:
     }
     results["grasp_stage"] = grasp_stage_pass_rates(workers)
     results["load_average_1min_end"] = round(os.getloadavg()[0], 2)
+    shutdown_pool()
     emit("sim", results)
 
 

@@ -16,6 +16,7 @@ so two hands must differ in name.
 from __future__ import annotations
 
 import dataclasses
+import weakref
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Protocol
@@ -28,9 +29,13 @@ from synmandex.sim.record import GraspRecord, SimObject
 
 if TYPE_CHECKING:  # torch-free at run time, so that validation workers need no torch
     from synmandex.hands import HandModel
+    from synmandex.hands.mujoco_export import MujocoExportConfig
     from synmandex.objects import MassProperties
 
 OBJECT_BODY = "object"
+
+# hand MJCF text per hand model and export settings, kept while the model lives
+_HAND_MJCF: weakref.WeakKeyDictionary[HandModel, dict[MujocoExportConfig, str]] = weakref.WeakKeyDictionary()
 
 
 def scaled_mass(mass: MassProperties, config: SimConfig) -> MassProperties:
@@ -106,9 +111,10 @@ def scene_xml(
         timestep=s.timestep,
     )
     for hand in hands:
-        _merge_hand(
-            ET.fromstring(hand_to_mjcf(hand, export)), world, equality, contact, actuator, config, hand.name
-        )
+        per_hand = _HAND_MJCF.setdefault(hand, {})
+        if export not in per_hand:  # the hand export is most of a scene's build time
+            per_hand[export] = hand_to_mjcf(hand, export)
+        _merge_hand(ET.fromstring(per_hand[export]), world, equality, contact, actuator, config, hand.name)
     for part in (equality, contact, actuator):
         if len(part) == 0:
             root.remove(part)
