@@ -15,7 +15,8 @@ Method (batched over frames and restarts, torch autograd + Adam):
    overall scale, digit length, bone length), which picks the smallest split.
 5. Keep, per frame, the restart with the lowest mean keypoint error, then polish it with a few
    **Levenberg-Marquardt** steps in float64 (per-frame damping; the Jacobian of the residuals by
-   forward-mode AD), still in the reparameterised space, so the limits keep holding.
+   batched forward differences; a frame stops once its cost no longer improves), still in the
+   reparameterised space, so the limits keep holding.
 
 Frames are independent unless ``shape_sharing="shared"`` (one shape for all frames, e.g. one
 subject); then all frames are fitted in a single batch.
@@ -25,7 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Literal
+from typing import Literal
 
 import torch
 
@@ -64,9 +65,9 @@ class FitConfig(Config):
         seed: seed of the restart sampler when no generator is passed.
     """
 
-    iterations: int = 200
+    iterations: int = 150
     lr: float = 0.05
-    restarts: int = 4
+    restarts: int = 2
     restart_rotation_deg: float = 20.0
     fit_shape: ShapeLevel = "bone"
     shape_sharing: Literal["per_frame", "shared"] = "per_frame"
@@ -255,70 +256,86 @@ class _Problem:
         free[D + 6 :] = self.shape_mask.cpu() > 0
         self.free = free.nonzero()[:, 0].to(device)  # (Pf,)
 
-    def unpack(self, X: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Pose (B, D) inside the limits, shape (B, S) and T_data_wrist (B, 4, 4) from X (B, P)."""
+    def unpack(
+        self, X: torch.Tensor, rows: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Pose (B, D) inside the limits, shape (B, S) and T_data_wrist (B, 4, 4) from X (B, P).
+
+        ``rows`` (B,) names the problem of each row of X (default: row i is problem i).
+        """
         D = NUM_DOFS
         u, omega, tau, beta = X[:, :D], X[:, D : D + 3], X[:, D + 3 : D + 6], X[:, D + 6 :]
         q = torch.clamp(self.lower + (self.upper - self.lower) * torch.sigmoid(u), self.lower, self.upper)
-        R = self.R_init @ so3_exp(omega)  # (B, 3, 3)
-        return q, beta * self.shape_mask, make_transform(R, self.t_init + 1e-3 * tau)
+        R_init = self.R_init if rows is None else self.R_init.index_select(0, rows)
+        t_init = self.t_init if rows is None else self.t_init.index_select(0, rows)
+        R = R_init @ so3_exp(omega)  # (B, 3, 3)
+        return q, beta * self.shape_mask, make_transform(R, t_init + 1e-3 * tau)
 
-    def keypoints(self, X: torch.Tensor) -> torch.Tensor:
+    def keypoints(self, X: torch.Tensor, rows: torch.Tensor | None = None) -> torch.Tensor:
         """(B, 21, 3) model keypoints in the data frame, metres."""
-        q, shape, T = self.unpack(X)
+        q, shape, T = self.unpack(X, rows)
         return human_hand_fk(self.hand.apply_coupling(q), shape, self.kin, T).keypoints
 
-    def residuals(self, X: torch.Tensor) -> torch.Tensor:
+    def residuals(self, X: torch.Tensor, rows: torch.Tensor | None = None) -> torch.Tensor:
         """(B, 63 + S) residuals."""
-        kp = self.keypoints(X)
-        res_kp = (1e3 * kp - self.target_mm).flatten(1)  # (B, 63) mm
+        kp = self.keypoints(X, rows)
+        target = self.target_mm if rows is None else self.target_mm.index_select(0, rows)
+        res_kp = (1e3 * kp - target).flatten(1)  # (B, 63) mm
         return torch.cat([res_kp, X[:, NUM_DOFS + 6 :] * self.sqrt_prior], dim=1)
 
 
-def _levenberg_marquardt(problem: _Problem, X: torch.Tensor, iterations: int) -> torch.Tensor:
+def _levenberg_marquardt(
+    problem: _Problem, X: torch.Tensor, iterations: int, fd_step: float = 1e-6, rtol: float = 1e-7
+) -> torch.Tensor:
     """Per-problem Levenberg-Marquardt on the free parameters of X (B, P); returns the new X.
 
-    The Jacobian (B, R, Pf) comes from forward-mode AD (one JVP per free parameter, vmapped);
-    each problem keeps its own damping and accepts a step only if its cost decreases.
+    The Jacobian (b, R, Pf) of the still-active problems comes from forward differences in one
+    batched evaluation of b (Pf + 1) rows (float64: step ``fd_step`` in the parameters' units,
+    so about 1e-6 relative error, plenty for the Gauss-Newton model). Each problem keeps its
+    own damping, accepts a step only if its cost decreases, and stops (leaves the batch) once an
+    accepted step lowers its cost by less than ``rtol`` relative, or its damping saturates.
     """
     free = problem.free
     Pf = free.shape[0]
-
-    def res_free(xf: torch.Tensor) -> torch.Tensor:
-        return problem.residuals(X.index_copy(1, free, xf))
-
+    B = X.shape[0]
     xf = X.index_select(1, free)  # (B, Pf)
-    lam = torch.full((X.shape[0],), 1e-3, dtype=X.dtype, device=X.device)
-    basis = torch.eye(Pf, dtype=X.dtype, device=X.device)[:, None, :].expand(
-        Pf, X.shape[0], Pf
-    )  # (Pf, B, Pf)
-    cost = res_free(xf).square().sum(dim=1)  # (B,)
 
-    def linearise(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Residuals (B, R) and Jacobian (B, R, Pf) at x."""
+    def res_free(x: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+        full = X.index_select(0, rows).index_copy(1, free, x)
+        return problem.residuals(full, rows)
 
-        def jvp(t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-            out = torch.func.jvp(res_free, (x,), (t,))
-            return out[0], out[1]
-
-        out_dims: Any = (None, 2)  # primal once, tangents stacked last
-        r, J = torch.func.vmap(jvp, out_dims=out_dims)(basis)
-        return r, J
-
+    everyone = torch.arange(B, device=X.device)
+    lam = torch.full((B,), 1e-3, dtype=X.dtype, device=X.device)
+    cost = res_free(xf, everyone).square().sum(dim=1)  # (B,)
+    active = torch.ones(B, dtype=torch.bool, device=X.device)
+    probe = torch.cat(
+        [torch.zeros(1, Pf, dtype=X.dtype, device=X.device), fd_step * torch.eye(Pf, dtype=X.dtype)]
+    )
     for _ in range(iterations):
-        r, J = linearise(xf)
-        # r: (B, R); J: (B, R, Pf)
-        JtJ = J.transpose(1, 2) @ J  # (B, Pf, Pf)
-        g = (J.transpose(1, 2) @ r[..., None])[..., 0]  # (B, Pf)
-        diag = torch.diagonal(JtJ, dim1=1, dim2=2)  # (B, Pf)
-        A = JtJ + torch.diag_embed(lam[:, None] * (diag + 1e-6))
-        step = -torch.linalg.solve(A, g[..., None])[..., 0]  # (B, Pf)
-        trial = xf + step
-        trial_cost = res_free(trial).square().sum(dim=1)
-        better = trial_cost < cost  # (B,)
-        xf = torch.where(better[:, None], trial, xf)
-        cost = torch.where(better, trial_cost, cost)
-        lam = torch.where(better, lam * 0.3, lam * 10.0).clamp(1e-9, 1e9)
+        rows = active.nonzero()[:, 0]  # (b,)
+        b = rows.shape[0]
+        if b == 0:
+            break
+        x = xf.index_select(0, rows)  # (b, Pf)
+        xs = (x[:, None, :] + probe[None]).reshape(b * (Pf + 1), Pf)
+        rs = res_free(xs, rows.repeat_interleave(Pf + 1)).reshape(b, Pf + 1, -1)  # (b, Pf + 1, R)
+        r = rs[:, 0]  # (b, R)
+        J = ((rs[:, 1:] - r[:, None]) / fd_step).transpose(1, 2)  # (b, R, Pf)
+        JtJ = J.transpose(1, 2) @ J  # (b, Pf, Pf)
+        g = (J.transpose(1, 2) @ r[..., None])[..., 0]  # (b, Pf)
+        diag = torch.diagonal(JtJ, dim1=1, dim2=2)  # (b, Pf)
+        lam_b = lam.index_select(0, rows)
+        A = JtJ + torch.diag_embed(lam_b[:, None] * (diag + 1e-6))
+        trial = x - torch.linalg.solve(A, g[..., None])[..., 0]  # (b, Pf)
+        trial_cost = res_free(trial, rows).square().sum(dim=1)
+        old = cost.index_select(0, rows)
+        better = trial_cost < old  # (b,)
+        xf[rows] = torch.where(better[:, None], trial, x)
+        cost[rows] = torch.where(better, trial_cost, old)
+        lam_b = torch.where(better, lam_b * 0.3, lam_b * 10.0).clamp(1e-9, 1e9)
+        lam[rows] = lam_b
+        done = (better & (old - trial_cost <= rtol * old)) | (~better & (lam_b >= 1e9))
+        active[rows[done]] = False
     return X.index_copy(1, free, xf)
 
 
