@@ -162,12 +162,16 @@ def sdf_buffers(
     """Device/dtype copies and index constants of a grid for :func:`fast_trilinear_sdf`."""
     corners = corner_table(values.to(device=device, dtype=dtype))
     X, Y, Z = values.shape
+    # cell rows are computed in floating point: exact while below 2 / eps (2^24 in float32)
+    exact = corners.shape[0] < 2.0 / torch.finfo(dtype).eps
     return SDFBuffers(
         corners=corners,
         shape=(X, Y, Z),
         origin=origin.to(device=device, dtype=dtype).reshape(3, 1),
         spacing=float(spacing),
-        cell_strides=torch.tensor([[(Y - 1) * (Z - 1), Z - 1, 1]], dtype=dtype, device=device),
+        cell_strides=torch.tensor(
+            [[(Y - 1) * (Z - 1), Z - 1, 1]], dtype=dtype if exact else torch.float64, device=device
+        ),
         upper=torch.tensor([[X - 1], [Y - 1], [Z - 1]], dtype=dtype, device=device),
         upper_cell=torch.tensor([[X - 2], [Y - 2], [Z - 2]], dtype=dtype, device=device),
         coefficients=torch.tensor(_POLY, dtype=dtype, device=device),
@@ -205,7 +209,7 @@ def _trilinear_block(
     torch.sub(uc, i0, out=f[:3])
     f[3:] = f[:2]
     f1, f2 = f[1:4], f[2:5]  # (y, z, x) and (z, x, y)
-    cell = torch.mm(g.cell_strides, i0).long().view(n)  # (n,) row in the corner table
+    cell = torch.mm(g.cell_strides, i0.to(g.cell_strides.dtype)).long().view(n)  # (n,) corner-table row
     v = g.corners.index_select(0, cell)  # (n, 8)
     c = torch.mm(g.coefficients, v.t())  # (9, n) polynomial coefficients, rows as in _POLY
     h = torch.addcmul(c[4:7], c[8], f1)  # (3, n): d2/dxdz, d2/dxdy, d2/dydz
@@ -336,8 +340,11 @@ class SDFGrid:
         """Corner table and origin for the reference / compiled kernel, built once per device, dtype."""
         key = ("corners", device, dtype)
         if key not in self._cache:
+            fast = self._cache.get(("fast", device, dtype))  # share its corner table
             self._cache[key] = (
-                corner_table(self.values.to(device=device, dtype=dtype)),
+                fast.corners
+                if fast is not None
+                else corner_table(self.values.to(device=device, dtype=dtype)),
                 self.origin_object.to(device=device, dtype=dtype),
             )
         return self._cache[key]  # type: ignore[no-any-return]
