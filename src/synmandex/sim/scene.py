@@ -16,19 +16,26 @@ so two hands must differ in name.
 from __future__ import annotations
 
 import dataclasses
+import weakref
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from synmandex.errors import ConfigError, SimulationError
-from synmandex.hands import HandModel
-from synmandex.hands.mujoco_export import MujocoExportConfig, hand_to_mjcf
-from synmandex.objects import MassProperties, object_mjcf
 from synmandex.sim.config import SimConfig
 from synmandex.sim.record import GraspRecord, SimObject
 
+if TYPE_CHECKING:  # torch-free at run time, so that validation workers need no torch
+    from synmandex.hands import HandModel
+    from synmandex.hands.mujoco_export import MujocoExportConfig
+    from synmandex.objects import MassProperties
+
 OBJECT_BODY = "object"
+
+# hand MJCF text per hand model and export settings, kept while the model lives
+_HAND_MJCF: weakref.WeakKeyDictionary[HandModel, dict[MujocoExportConfig, str]] = weakref.WeakKeyDictionary()
 
 
 def scaled_mass(mass: MassProperties, config: SimConfig) -> MassProperties:
@@ -58,6 +65,9 @@ def scene_xml(
         table: add a plane at z = 0 (the lift protocol).
         gravity: gravity -z on; hands are gravity-compensated either way.
     """
+    from synmandex.hands.mujoco_export import MujocoExportConfig, hand_to_mjcf
+    from synmandex.objects import object_mjcf
+
     names = [h.name for h in hands]
     if len(set(names)) != len(names):
         raise ConfigError(f"the hands of a scene must have distinct names, got {names}")
@@ -101,9 +111,10 @@ def scene_xml(
         timestep=s.timestep,
     )
     for hand in hands:
-        _merge_hand(
-            ET.fromstring(hand_to_mjcf(hand, export)), world, equality, contact, actuator, config, hand.name
-        )
+        per_hand = _HAND_MJCF.setdefault(hand, {})
+        if export not in per_hand:  # the hand export is most of a scene's build time
+            per_hand[export] = hand_to_mjcf(hand, export)
+        _merge_hand(ET.fromstring(per_hand[export]), world, equality, contact, actuator, config, hand.name)
     for part in (equality, contact, actuator):
         if len(part) == 0:
             root.remove(part)
@@ -139,6 +150,33 @@ def _merge_hand(
             target.append(child)
 
 
+class HandLayout(Protocol):
+    """What a :class:`Scene` needs of a hand: its name and its link and joint names
+    (a :class:`~synmandex.hands.HandModel`, or a :class:`HandNames` without torch)."""
+
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def link_names(self) -> Sequence[str]: ...
+
+    @property
+    def joint_names(self) -> Sequence[str]: ...
+
+
+@dataclasses.dataclass(frozen=True)
+class HandNames:
+    """A hand's name, link names (root first) and joint names: a picklable :class:`HandLayout`."""
+
+    name: str
+    link_names: tuple[str, ...]
+    joint_names: tuple[str, ...]
+
+    @classmethod
+    def of(cls, hand: HandLayout) -> HandNames:
+        return cls(hand.name, tuple(hand.link_names), tuple(hand.joint_names))
+
+
 @dataclasses.dataclass(frozen=True)
 class _HandIndex:
     mocap: int
@@ -159,7 +197,7 @@ class Scene:
         object_body: the object's body id; ``object_geoms`` its geom ids.
     """
 
-    def __init__(self, xml: str, hands: Sequence[HandModel]) -> None:
+    def __init__(self, xml: str, hands: Sequence[HandLayout]) -> None:
         import mujoco
 
         self._mj = mujoco
@@ -179,7 +217,7 @@ class Scene:
         self._geom_is_object = np.zeros(m.ngeom, bool)
         self._geom_is_object[self.object_geoms] = True
 
-    def _hand_index(self, hand: HandModel) -> _HandIndex:
+    def _hand_index(self, hand: HandLayout) -> _HandIndex:
         mujoco, m = self._mj, self.model
         mocap_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"{hand.name}_mocap")
         root_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, hand.link_names[0])
