@@ -1,0 +1,529 @@
+"""GeoRT-IK: batched arm-hand inverse kinematics over candidates and seeds (paper eq. geort_ik).
+
+Build apart from solve (STYLE.md point 9): :func:`build_ik_problem` fixes the targets (wrist
+poses, grasp joints, the grasp's keypoints) and the scene (table height, object SDF), and
+precomputes per candidate the hand's keypoints and capsules in the wrist frame at the grasp
+joints together with the keypoints' Jacobian in the hand joints (forward differences), so
+the hand enters the solver as a first-order model around the grasp: the hand-joint offsets
+are small (``hand_delta_max``). :func:`solve_ik` then runs damped Gauss-Newton
+(Levenberg-Marquardt with a per-problem damping) on every (candidate, seed) pair at once:
+
+1. seeds: the eight closed-form branches of the wrist target (where they exist) and
+   ``random_seeds`` uniform draws within the joint limits (``generator``);
+2. residual ``r`` (per arm): wrist position, ``sqrt(lambda_rot)`` x wrist rotation log,
+   ``sqrt(lambda_kpt / N)`` x keypoint offsets, ``sqrt(lambda_coll)`` x ``relu(margin - d)``
+   for arm and hand capsules vs the table and arm capsules vs the object SDF, and the
+   regularisers; its Jacobian by forward differences (every column of every problem in one
+   batched evaluation);
+3. step ``(J^T J + mu I) dx = -J^T r``, accepted where the cost falls (``mu`` shrinks) and
+   refused elsewhere (``mu`` grows); joints are projected onto their limits;
+4. per candidate the valid seed of lowest cost is kept; with two arms every pair of seeds is
+   scored and pairs whose arms come closer than ``-max_penetration_m`` (arm capsules plus the
+   palm's) are refused (arm-arm enters at this selection, not as a gradient term);
+5. the kept solutions are evaluated exactly (full hand kinematics) for the reported residuals
+   and the rejection thresholds of :class:`~synmandex.arm.config.IKConfig`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+import torch
+
+from synmandex.arm.config import IKConfig
+from synmandex.arm.robot import ArmHand
+from synmandex.errors import ShapeError
+from synmandex.geometry import so3_log
+from synmandex.hands.collision import capsule_capsule_distance
+from synmandex.objects.sdf import SDFGrid
+
+TABLE_HAND_CAPSULES = 8
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneGeometry:
+    """What the arms must not hit: the table top plane and optionally one object."""
+
+    table_height: float
+    sdf: SDFGrid | None = None
+    T_world_object: torch.Tensor | None = None  # (B, 4, 4) or (4, 4)
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmTargets:
+    """Targets of one arm for B candidates (world frame)."""
+
+    T_world_wrist: torch.Tensor  # (B, 4, 4)
+    q_hand: torch.Tensor  # (B, J) grasp joints
+    keypoints: torch.Tensor  # (B, N, 3) the grasp's keypoints y*
+    kp_wrist: torch.Tensor  # (B, N, 3) keypoints in the wrist frame at q_hand
+    kp_jac: torch.Tensor  # (B, N, 3, J) d kp_wrist / d q_hand
+    cap_a: torch.Tensor  # (B, K, 3) the K hand capsules lowest at the target (wrist frame, q_hand)
+    cap_b: torch.Tensor  # (B, K, 3)
+    cap_r: torch.Tensor  # (B, K)
+    palm_a: torch.Tensor  # (B, Cp, 3) the palm's capsules (arm-arm checks), wrist frame
+    palm_b: torch.Tensor  # (B, Cp, 3)
+    palm_r: torch.Tensor  # (Cp,)
+
+
+@dataclasses.dataclass(frozen=True)
+class IKProblem:
+    """Targets per arm and the scene; see :func:`build_ik_problem`."""
+
+    arms: tuple[ArmHand, ...]
+    targets: tuple[ArmTargets, ...]
+    scene: SceneGeometry
+    config: IKConfig
+
+    @property
+    def num_candidates(self) -> int:
+        """B."""
+        return int(self.targets[0].T_world_wrist.shape[0])
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmIKResult:
+    """The kept IK solution of one arm per candidate and its residuals (all (B,) unless noted)."""
+
+    q_arm: torch.Tensor  # (B, 6)
+    q_hand: torch.Tensor  # (B, J) grasp joints plus the solved offsets
+    wrist_pos_err_m: torch.Tensor
+    wrist_rot_err_deg: torch.Tensor
+    keypoint_err_m: torch.Tensor  # mean over keypoints
+    table_clearance_m: torch.Tensor  # arm and hand capsules vs the table top
+    object_clearance_m: torch.Tensor  # arm capsules vs the object (inf without one)
+    limit_slack: torch.Tensor  # largest excess beyond a joint limit (0 inside)
+    reachable: torch.Tensor  # bool: wrist, keypoint and limit thresholds met
+    collision_free: torch.Tensor  # bool: table and object clearances above -max_penetration_m
+
+
+@dataclasses.dataclass(frozen=True)
+class IKResult:
+    """IK of every arm; ``valid`` (B,) needs every arm reachable and collision free and the two
+    arms apart (``arm_arm_clearance_m``, inf with one arm)."""
+
+    arms: tuple[ArmIKResult, ...]
+    arm_arm_clearance_m: torch.Tensor  # (B,)
+    valid: torch.Tensor  # (B,) bool
+    seconds: float
+
+    @property
+    def reachable(self) -> torch.Tensor:
+        """(B,) bool: every arm reaches its wrist target."""
+        out = self.arms[0].reachable.clone()
+        for a in self.arms[1:]:
+            out &= a.reachable
+        return out
+
+
+def _rot(T: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Apply ``T (P, 4, 4)`` to points ``v (P, M, 3)``."""
+    return torch.einsum("pij,pmj->pmi", T[:, :3, :3], v) + T[:, None, :3, 3]
+
+
+def _hand_model_at(
+    arm: ArmHand, q_hand: torch.Tensor, step: float
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Keypoints (B, N, 3), their Jacobian (B, N, 3, J) and capsules (B, C, 3) x 2 in the
+    wrist frame at ``q_hand (B, J)``; forward differences over the J joints in one batch."""
+    hand = arm.hand
+    B, J = q_hand.shape
+    eye = torch.eye(J, dtype=q_hand.dtype, device=q_hand.device) * step  # (J, J)
+    q_all = torch.cat([q_hand, (q_hand[:, None, :] + eye[None]).reshape(B * J, J)])  # (B + B J, J)
+    fk = hand.forward_kinematics(q_all, limits="ignore")
+    kp = fk.keypoints  # (B + B J, N, 3)
+    kp0 = kp[:B]  # (B, N, 3)
+    jac = (kp[B:].reshape(B, J, -1, 3) - kp0[:, None]) / step  # (B, J, N, 3)
+    caps = hand.capsules(type(fk)(fk.T_world_link[:B], kp0))
+    return kp0, jac.permute(0, 2, 3, 1), caps.a, caps.b
+
+
+def build_ik_problem(
+    arms: Sequence[ArmHand],
+    T_world_wrist: Sequence[torch.Tensor],
+    q_hand: Sequence[torch.Tensor],
+    scene: SceneGeometry,
+    config: IKConfig | None = None,
+) -> IKProblem:
+    """Targets for one or two arms (in ``arms`` order) and the scene.
+
+    Args:
+        arms: the arms; ``T_world_wrist[h] (B, 4, 4)`` and ``q_hand[h] (B, J_h)`` their targets.
+        scene: table height and optionally the object's SDF and ``T_world_object``.
+        config: solver settings (default :class:`IKConfig`).
+    """
+    cfg = config or IKConfig()
+    if not (len(arms) == len(T_world_wrist) == len(q_hand)) or not 1 <= len(arms) <= 2:
+        raise ShapeError(
+            f"need one target per arm (1 or 2 arms), got {len(arms)} arms, {len(T_world_wrist)} wrist "
+            f"poses and {len(q_hand)} joint vectors"
+        )
+    B = int(T_world_wrist[0].shape[0])
+    targets = []
+    for arm, T, q in zip(arms, T_world_wrist, q_hand, strict=True):
+        J = arm.hand.num_joints
+        if T.shape != (B, 4, 4) or q.shape != (B, J):
+            raise ShapeError(
+                f"{arm.name}: wrist targets must be ({B}, 4, 4) and hand joints ({B}, {J}), "
+                f"got {tuple(T.shape)} and {tuple(q.shape)}"
+            )
+        kp0, jac, ca, cb = _hand_model_at(arm, q, 1e-6)
+        kp_world = (T[:, None, :3, :3] @ kp0[..., None])[..., 0] + T[:, None, :3, 3]  # (B, N, 3)
+        r = arm.hand._buf(q).cap_r  # (C,)
+        palm_link = arm.hand.link_index(arm.hand.spec.palm_link)
+        palm = torch.nonzero(arm.hand.capsule_link_index == palm_link)[:, 0]
+        # the table term sees the hand capsules that are lowest at the wrist target
+        z = torch.minimum(_rot(T, ca)[..., 2], _rot(T, cb)[..., 2]) - r  # (B, C)
+        low = z.argsort(dim=1)[:, : min(TABLE_HAND_CAPSULES, r.shape[0])]  # (B, K)
+        rows = torch.arange(B, device=T.device)[:, None]
+        targets.append(
+            ArmTargets(
+                T,
+                q,
+                kp_world,
+                kp0,
+                jac,
+                ca[rows, low],
+                cb[rows, low],
+                r[low],
+                ca[:, palm],
+                cb[:, palm],
+                r[palm],
+            )
+        )
+    return IKProblem(tuple(arms), tuple(targets), scene, cfg)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Eval:
+    residual: torch.Tensor  # (P, m)
+    JtJ: torch.Tensor  # (P, n, n) of the residual's Jacobian J (exact except the rotation rows,
+    Jtr: torch.Tensor  # (P, n)     taken as -z_k, which is exact at zero rotation error)
+    pos_err: torch.Tensor  # (P,)
+    rot_err: torch.Tensor  # (P,) radians
+    kpt_err: torch.Tensor  # (P,) mean, first-order hand model
+    table: torch.Tensor  # (P,) min clearance
+    obj: torch.Tensor  # (P,) min clearance
+
+
+def _segment_points(a: torch.Tensor, b: torch.Tensor, n: int) -> torch.Tensor:
+    """(P, C, 3) x 2 -> (P, C, n, 3) points spread along each segment."""
+    t = torch.linspace(0, 1, n, dtype=a.dtype, device=a.device)[:, None]  # (n, 1)
+    return a[:, :, None] + t * (b - a)[:, :, None]  # (P, C, n, 3)
+
+
+def _point_jac(z: torch.Tensor, o: torch.Tensor, pts: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Jacobian of world points in the arm joints: ``z_k x (p - o_k)`` where joint k moves p.
+
+    Args:
+        z, o: (P, 6, 3) joint axes and origins (world); pts: (P, M, 3); mask: (M, 6) 0/1.
+
+    Returns:
+        (P, M, 3, 6).
+    """
+    v = pts[:, :, None, :] - o[:, None]  # (P, M, 6, 3)
+    zx, zy, zz = (z[:, None, :, i] for i in range(3))  # (P, 1, 6)
+    vx, vy, vz = v.unbind(-1)  # (P, M, 6)
+    J = torch.stack([zy * vz - zz * vy, zz * vx - zx * vz, zx * vy - zy * vx], dim=2)  # (P, M, 3, 6)
+    return J * mask[None, :, None, :]
+
+
+def _point_jac_z(z: torch.Tensor, o: torch.Tensor, pts: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """The z row of :func:`_point_jac`: (P, M, 6)."""
+    v = pts[:, :, None, :] - o[:, None]  # (P, M, 6, 3)
+    return (z[:, None, :, 0] * v[..., 1] - z[:, None, :, 1] * v[..., 0]) * mask[None]
+
+
+def _evaluate(arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig, x: torch.Tensor) -> _Eval:
+    """Residuals and their Jacobian at states ``x (P, 6 [+ J])``; ``tg`` holds P rows."""
+    P = x.shape[0]
+    q_arm = x[:, :6]
+    geort = cfg.mode == "geort"
+    n = x.shape[1]
+    fk = arm.forward_kinematics(q_arm)
+    z = fk.arm.T_world_body[:, 1:, :3, 2]  # (P, 6, 3) joint axes
+    o = fk.arm.T_world_body[:, 1:, :3, 3]  # (P, 6, 3)
+    T = fk.T_world_wrist  # (P, 4, 4)
+    Tt = tg.T_world_wrist  # (P, 4, 4)
+    ones6 = x.new_ones(1, 6)
+    rows: list[torch.Tensor] = []
+    JtJ = x.new_zeros(P, n, n)
+    Jtr = x.new_zeros(P, n)
+
+    def add(r: torch.Tensor, Ja: torch.Tensor, Jh: torch.Tensor | None = None) -> None:
+        """Residual block r (P, k) with Jacobian [Ja (P, k, 6), Jh (P, k, n - 6) or 0]."""
+        rows.append(r)
+        Jb = (
+            Ja if n == 6 else torch.cat([Ja, Jh if Jh is not None else Ja.new_zeros(P, r.shape[1], n - 6)], 2)
+        )
+        JtJ.add_(Jb.transpose(1, 2) @ Jb)  # (P, n, n)
+        Jtr.add_((Jb.transpose(1, 2) @ r[..., None])[..., 0])  # (P, n)
+
+    dp = T[:, :3, 3] - Tt[:, :3, 3]  # (P, 3)
+    add(dp, _point_jac(z, o, T[:, None, :3, 3], ones6)[:, 0])
+    dR = so3_log(Tt[:, :3, :3] @ T[:, :3, :3].transpose(1, 2))  # (P, 3)
+    wr = math.sqrt(cfg.lambda_rot)
+    add(wr * dR, -wr * z.transpose(1, 2))
+    kp = tg.kp_wrist  # (P, N, 3)
+    if geort:
+        dq = x[:, 6:]
+        kp = kp + torch.einsum("pncj,pj->pnc", tg.kp_jac, dq)  # (P, N, 3)
+    kp_world = _rot(T, kp)  # (P, N, 3)
+    dk = kp_world - tg.keypoints  # (P, N, 3)
+    N = dk.shape[1]
+    if geort:
+        wk = math.sqrt(cfg.lambda_kpt / N)
+        Ja = _point_jac(z, o, kp_world, ones6.expand(N, 6)).reshape(P, 3 * N, 6)
+        Jh = torch.einsum("pij,pnjk->pnik", T[:, :3, :3], tg.kp_jac).reshape(P, 3 * N, -1)
+        add(wk * dk.reshape(P, -1), wk * Ja, wk * Jh)
+    wc = math.sqrt(cfg.lambda_coll)
+    m = cfg.collision_margin
+    h = scene.table_height
+    # table: arm capsules beyond the shoulder and every hand capsule (lower endpoint)
+    caps = arm.arm_capsules(fk.arm)
+    sel = arm.table_capsules.to(x.device)
+    body = arm.capsule_body.to(x.device)[sel]  # (Ca,)
+    mask_arm = (torch.arange(1, 7, device=x.device)[None] <= body[:, None]).to(x.dtype)  # (Ca, 6)
+    ends = torch.cat([caps.a[:, sel], caps.b[:, sel]], 1)  # (P, 2 Ca, 3)
+    hand_ends = _rot(T, torch.cat([tg.cap_a, tg.cap_b], 1))  # (P, 2 C, 3)
+    Ca, C = sel.shape[0], tg.cap_r.shape[1]
+    all_ends = torch.cat([ends, hand_ends], 1)  # (P, 2 Ca + 2 C, 3)
+    all_mask = torch.cat([mask_arm, mask_arm, ones6.expand(2 * C, 6)], 0)
+    Jz = _point_jac_z(z, o, all_ends, all_mask)  # (P, M, 6) d z / d q
+    radius = torch.cat([caps.radius[sel].expand(P, Ca), tg.cap_r], 1)  # (P, Ca + C)
+    za = torch.cat([all_ends[:, :Ca, 2], all_ends[:, 2 * Ca : 2 * Ca + C, 2]], 1)  # (P, Ca + C)
+    zb = torch.cat([all_ends[:, Ca : 2 * Ca, 2], all_ends[:, 2 * Ca + C :, 2]], 1)
+    Ja_z = torch.cat([Jz[:, :Ca], Jz[:, 2 * Ca : 2 * Ca + C]], 1)  # (P, Ca + C, 6)
+    Jb_z = torch.cat([Jz[:, Ca : 2 * Ca], Jz[:, 2 * Ca + C :]], 1)
+    low_a = za <= zb
+    d_table = torch.where(low_a, za, zb) - radius - h  # (P, Ca + C)
+    J_table = torch.where(low_a[..., None], Ja_z, Jb_z)  # (P, Ca + C, 6)
+    active = (m - d_table > 0).to(x.dtype)
+    add(wc * torch.relu(m - d_table), -wc * active[..., None] * J_table)
+    table = d_table.min(1).values
+    obj = torch.full_like(table, math.inf)
+    if scene.sdf is not None and scene.T_world_object is not None:
+        pts = _segment_points(caps.a[:, sel], caps.b[:, sel], 3).reshape(P, 3 * Ca, 3)  # (P, 3 Ca, 3)
+        Two = tg_object_pose(scene, P, x)
+        p_obj = torch.einsum("pji,pmj->pmi", Two[:, :3, :3], pts - Two[:, None, :3, 3])  # (P, 3 Ca, 3)
+        qr = scene.sdf.query(p_obj)
+        grad_world = torch.einsum("pij,pmj->pmi", Two[:, :3, :3], qr.grad)  # (P, 3 Ca, 3)
+        Jp = _point_jac(z, o, pts, mask_arm.repeat_interleave(3, 0))  # (P, 3 Ca, 3, 6)
+        Jd = torch.einsum("pmc,pmck->pmk", grad_world, Jp)  # (P, 3 Ca, 6)
+        d_obj = qr.sdf - caps.radius[sel].repeat_interleave(3)  # (P, 3 Ca)
+        act = (m - d_obj > 0).to(x.dtype)
+        add(wc * torch.relu(m - d_obj), -wc * act[..., None] * Jd)
+        obj = d_obj.min(1).values
+    eye6 = torch.eye(6, dtype=x.dtype, device=x.device).expand(P, 6, 6)
+    wg = math.sqrt(cfg.lambda_reg)
+    add(wg * (q_arm - arm.q_home.to(x)), wg * eye6)
+    if geort:
+        J = n - 6
+        wh = math.sqrt(cfg.lambda_hand)
+        eyeh = torch.eye(J, dtype=x.dtype, device=x.device).expand(P, J, J)
+        add(wh * x[:, 6:], x.new_zeros(P, J, 6), wh * eyeh)
+    return _Eval(
+        torch.cat(rows, 1), JtJ, Jtr, dp.norm(dim=1), dR.norm(dim=1), dk.norm(dim=-1).mean(1), table, obj
+    )
+
+
+def tg_object_pose(scene: SceneGeometry, P: int, like: torch.Tensor) -> torch.Tensor:
+    """``T_world_object`` as (P, 4, 4) (one pose for all, or already one per row)."""
+    assert scene.T_world_object is not None
+    Two = scene.T_world_object.to(like)
+    return Two if Two.ndim == 3 and Two.shape[0] == P else Two.expand(P, 4, 4)
+
+
+def _project(arm: ArmHand, tg: ArmTargets, cfg: IKConfig, x: torch.Tensor) -> torch.Tensor:
+    lo, hi = arm.limits(x)
+    out = [torch.maximum(torch.minimum(x[:, :6], hi), lo)]
+    if cfg.mode == "geort":
+        q0 = tg.q_hand
+        hb = arm.hand._buf(x)
+        d = x[:, 6:].clamp(-cfg.hand_delta_max, cfg.hand_delta_max)
+        out.append(torch.maximum(torch.minimum(q0 + d, hb.upper), hb.lower) - q0)
+    return torch.cat(out, 1)
+
+
+def _seeds(arm: ArmHand, tg: ArmTargets, cfg: IKConfig, generator: torch.Generator | None) -> torch.Tensor:
+    """(B, S, 6) arm seeds: closed-form branches (invalid ones replaced by random draws) and
+    ``random_seeds`` uniform draws."""
+    T = tg.T_world_wrist
+    B = T.shape[0]
+    lo, hi = arm.limits(T)
+    out = []
+    if cfg.analytic_seeds:
+        ana = arm.analytic_ik(T)
+        rnd = lo + torch.rand(B, 8, 6, generator=generator, dtype=T.dtype).to(T.device) * (hi - lo)
+        out.append(torch.where(ana.valid[..., None], ana.q, rnd))
+    if cfg.random_seeds:
+        u = torch.rand(B, cfg.random_seeds, 6, generator=generator, dtype=T.dtype).to(T.device)
+        out.append(lo + u * (hi - lo))
+    return torch.cat(out, 1)
+
+
+def _expand(tg: ArmTargets, S: int) -> ArmTargets:
+    """Every per-candidate field repeated S times (row b * S + s)."""
+    keys = (
+        "T_world_wrist",
+        "q_hand",
+        "keypoints",
+        "kp_wrist",
+        "kp_jac",
+        "cap_a",
+        "cap_b",
+        "cap_r",
+        "palm_a",
+        "palm_b",
+    )
+    f = {k: getattr(tg, k) for k in keys}
+    return dataclasses.replace(tg, **{k: v.repeat_interleave(S, 0) for k, v in f.items()})
+
+
+def _solve_arm(
+    arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig, generator: torch.Generator | None
+) -> tuple[torch.Tensor, _Eval]:
+    """Levenberg-Marquardt on every (candidate, seed); returns x (B, S, n) and its evaluation."""
+    seeds = _seeds(arm, tg, cfg, generator)  # (B, S, 6)
+    B, S, _ = seeds.shape
+    n_hand = arm.hand.num_joints if cfg.mode == "geort" else 0
+    n = 6 + n_hand
+    tgP = _expand(tg, S)
+    if scene.T_world_object is not None and scene.T_world_object.ndim == 3:
+        scene = dataclasses.replace(scene, T_world_object=scene.T_world_object.repeat_interleave(S, 0))
+    x = torch.cat([seeds.reshape(B * S, 6), seeds.new_zeros(B * S, n_hand)], 1)  # (P, n)
+    P = x.shape[0]
+    x = _project(arm, tgP, cfg, x)
+    ev = _evaluate(arm, tgP, scene, cfg, x)
+    cost = (ev.residual**2).sum(1)  # (P,)
+    mu = torch.full((P,), cfg.damping, dtype=x.dtype, device=x.device)
+    eye = torch.eye(n, dtype=x.dtype, device=x.device)
+    for _ in range(cfg.iterations):
+        JtJ, g = ev.JtJ, ev.Jtr  # (P, n, n), (P, n)
+        A = JtJ + mu[:, None, None] * (eye + torch.diag_embed(torch.diagonal(JtJ, dim1=1, dim2=2)))
+        step = torch.linalg.solve(A, -g[..., None])[..., 0]  # (P, n)
+        x_new = _project(arm, tgP, cfg, x + step)
+        ev_new = _evaluate(arm, tgP, scene, cfg, x_new)
+        cost_new = (ev_new.residual**2).sum(1)
+        better = cost_new < cost
+        x = torch.where(better[:, None], x_new, x)
+        ev = _Eval(*(
+            torch.where(better.reshape(-1, *([1] * (a.ndim - 1))), a, b)
+            for a, b in zip(dataclasses.astuple(ev_new), dataclasses.astuple(ev), strict=True)
+        ))  # fmt: skip
+        cost = torch.where(better, cost_new, cost)
+        mu = torch.where(better, mu * 0.3, mu * 10.0).clamp(1e-9, 1e6)
+    return x.reshape(B, S, n), ev
+
+
+def _seed_ok(ev: _Eval, cfg: IKConfig, geort: bool) -> torch.Tensor:
+    ok = (ev.pos_err <= cfg.max_wrist_pos_m) & (ev.rot_err <= math.radians(cfg.max_wrist_rot_deg))
+    if geort:
+        ok &= ev.kpt_err <= cfg.max_keypoint_m
+    return ok & (ev.table >= -cfg.max_penetration_m) & (ev.obj >= -cfg.max_penetration_m)
+
+
+def _arm_arm_clearance(
+    arms: Sequence[ArmHand], targets: Sequence[ArmTargets], xs: Sequence[torch.Tensor]
+) -> torch.Tensor:
+    """(B, S0, S1) smallest distance between the two arms (arm capsules beyond the shoulder and
+    the palms' capsules) for every pair of seeds."""
+    per = []
+    for arm, tg, x in zip(arms, targets, xs, strict=True):
+        B, S, _ = x.shape
+        fk = arm.forward_kinematics(x.reshape(B * S, -1)[:, :6])
+        caps = arm.arm_capsules(fk.arm)
+        sel = arm.table_capsules.to(x.device)
+        T = fk.T_world_wrist.reshape(B, S, 4, 4)
+        R, p = T[:, :, None, :3, :3], T[:, :, None, :3, 3]
+        pa = (R @ tg.palm_a[:, None, :, :, None])[..., 0] + p  # (B, S, Cp, 3)
+        pb = (R @ tg.palm_b[:, None, :, :, None])[..., 0] + p
+        a = torch.cat([caps.a[:, sel].reshape(B, S, -1, 3), pa], 2)  # (B, S, C, 3)
+        b = torch.cat([caps.b[:, sel].reshape(B, S, -1, 3), pb], 2)
+        r = torch.cat([caps.radius[sel], tg.palm_r])  # (C,)
+        per.append((a, b, r))
+    (a0, b0, r0), (a1, b1, r1) = per
+    d = capsule_capsule_distance(
+        a0[:, :, None, :, None], b0[:, :, None, :, None], r0[:, None],
+        a1[:, None, :, None, :], b1[:, None, :, None, :], r1[None, :],
+    )  # fmt: skip  # (B, S0, S1, C0, C1)
+    return d.amin((-1, -2))
+
+
+def _exact(arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig, x: torch.Tensor) -> ArmIKResult:
+    """Residuals of the kept solutions ``x (B, n)`` with the full hand kinematics."""
+    geort = cfg.mode == "geort"
+    q_hand = tg.q_hand + (x[:, 6:] if geort else 0.0)
+    fk = arm.forward_kinematics(x[:, :6], q_hand)
+    assert fk.hand is not None
+    ev = _evaluate(arm, tg, scene, cfg, x)
+    kpt = (fk.hand.keypoints - tg.keypoints).norm(dim=-1).mean(1)  # (B,)
+    hcaps = arm.hand.capsules(fk.hand)
+    hand_table = (
+        (torch.minimum(hcaps.a[..., 2], hcaps.b[..., 2]) - hcaps.radius - scene.table_height).min(1).values
+    )
+    caps = arm.arm_capsules(fk.arm)
+    sel = arm.table_capsules.to(x.device)
+    arm_table = torch.minimum(caps.a[:, sel, 2], caps.b[:, sel, 2]) - caps.radius[sel] - scene.table_height
+    table = torch.minimum(hand_table, arm_table.min(1).values)
+    lo, hi = arm.limits(x)
+    hb = arm.hand._buf(x)
+    slack = torch.cat(
+        [
+            torch.relu(lo - x[:, :6]),
+            torch.relu(x[:, :6] - hi),
+            torch.relu(hb.lower - q_hand),
+            torch.relu(q_hand - hb.upper),
+        ],
+        1,
+    ).amax(1)
+    rot_deg = torch.rad2deg(ev.rot_err)
+    reachable = (
+        (ev.pos_err <= cfg.max_wrist_pos_m)
+        & (rot_deg <= cfg.max_wrist_rot_deg)
+        & (slack <= cfg.max_limit_slack)
+    )
+    if geort:
+        reachable &= kpt <= cfg.max_keypoint_m
+    free = (table >= -cfg.max_penetration_m) & (ev.obj >= -cfg.max_penetration_m)
+    return ArmIKResult(x[:, :6], q_hand, ev.pos_err, rot_deg, kpt, table, ev.obj, slack, reachable, free)
+
+
+def solve_ik(problem: IKProblem, generator: torch.Generator | None = None) -> IKResult:
+    """Solve :class:`IKProblem` (module docstring); randomness only from ``generator``."""
+    import time
+
+    t0 = time.perf_counter()
+    cfg = problem.config
+    geort = cfg.mode == "geort"
+    xs, oks, costs = [], [], []
+    for arm, tg in zip(problem.arms, problem.targets, strict=True):
+        x, ev = _solve_arm(arm, tg, problem.scene, cfg, generator)
+        B, S, _ = x.shape
+        xs.append(x)
+        oks.append(_seed_ok(ev, cfg, geort).reshape(B, S))
+        costs.append((ev.residual**2).sum(1).reshape(B, S))
+    B = xs[0].shape[0]
+    rows = torch.arange(B, device=xs[0].device)
+    if len(xs) == 1:
+        score = costs[0] + (~oks[0]) * 1e6  # (B, S)
+        pick = [score.argmin(1)]
+        clearance = torch.full((B,), math.inf, dtype=xs[0].dtype, device=xs[0].device)
+    else:
+        d = _arm_arm_clearance(problem.arms, problem.targets, xs)  # (B, S0, S1)
+        bad = (~oks[0])[:, :, None] * 1e6 + (~oks[1])[:, None, :] * 1e6 + (d < -cfg.max_penetration_m) * 1e3
+        score = costs[0][:, :, None] + costs[1][:, None, :] + bad  # (B, S0, S1)
+        flat = score.reshape(B, -1).argmin(1)
+        S1 = xs[1].shape[1]
+        pick = [flat // S1, flat % S1]
+        clearance = d[rows, pick[0], pick[1]]
+    results = tuple(
+        _exact(arm, tg, problem.scene, cfg, x[rows, k])
+        for arm, tg, x, k in zip(problem.arms, problem.targets, xs, pick, strict=True)
+    )
+    valid = clearance >= -cfg.max_penetration_m
+    for r in results:
+        valid &= r.reachable & r.collision_free
+    return IKResult(results, clearance, valid, time.perf_counter() - t0)
