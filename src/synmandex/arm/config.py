@@ -133,8 +133,6 @@ class IKConfig(Config):
         check_choice("mode", self.mode, ("geort", "wrist"))
         if not (isinstance(self.random_seeds, int) and self.random_seeds >= 0):
             raise ConfigError(f"random_seeds must be an integer >= 0, got random_seeds={self.random_seeds!r}")
-        if self.random_seeds == 0 and not self.analytic_seeds:
-            raise ConfigError("IK needs seeds: random_seeds > 0 or analytic_seeds = true")
         if not (isinstance(self.iterations, int) and self.iterations >= 1):
             raise ConfigError(f"iterations must be an integer >= 1, got iterations={self.iterations!r}")
         for name in ("damping", "fd_step", "max_wrist_pos_m", "max_wrist_rot_deg", "max_keypoint_m"):

@@ -34,7 +34,7 @@ import torch
 
 from synmandex.arm.config import IKConfig
 from synmandex.arm.robot import ArmHand
-from synmandex.errors import ShapeError
+from synmandex.errors import ConfigError, ShapeError
 from synmandex.geometry import so3_log
 from synmandex.hands.collision import capsule_capsule_distance
 from synmandex.objects.sdf import SDFGrid
@@ -347,13 +347,15 @@ def _project(arm: ArmHand, tg: ArmTargets, cfg: IKConfig, x: torch.Tensor) -> to
     return torch.cat(out, 1)
 
 
-def _seeds(arm: ArmHand, tg: ArmTargets, cfg: IKConfig, generator: torch.Generator | None) -> torch.Tensor:
-    """(B, S, 6) arm seeds: closed-form branches (invalid ones replaced by random draws) and
-    ``random_seeds`` uniform draws."""
+def _seeds(
+    arm: ArmHand, tg: ArmTargets, cfg: IKConfig, generator: torch.Generator | None, init: torch.Tensor | None
+) -> torch.Tensor:
+    """(B, S, 6) arm seeds: ``init`` (B, S0, 6) if given, the closed-form branches (invalid
+    ones replaced by random draws) and ``random_seeds`` uniform draws."""
     T = tg.T_world_wrist
     B = T.shape[0]
     lo, hi = arm.limits(T)
-    out = []
+    out = [] if init is None else [init.to(T)]
     if cfg.analytic_seeds:
         ana = arm.analytic_ik(T)
         rnd = lo + torch.rand(B, 8, 6, generator=generator, dtype=T.dtype).to(T.device) * (hi - lo)
@@ -361,6 +363,8 @@ def _seeds(arm: ArmHand, tg: ArmTargets, cfg: IKConfig, generator: torch.Generat
     if cfg.random_seeds:
         u = torch.rand(B, cfg.random_seeds, 6, generator=generator, dtype=T.dtype).to(T.device)
         out.append(lo + u * (hi - lo))
+    if not out:
+        raise ConfigError("IK needs seeds: initial configurations, analytic_seeds or random_seeds > 0")
     return torch.cat(out, 1)
 
 
@@ -383,10 +387,15 @@ def _expand(tg: ArmTargets, S: int) -> ArmTargets:
 
 
 def _solve_arm(
-    arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig, generator: torch.Generator | None
+    arm: ArmHand,
+    tg: ArmTargets,
+    scene: SceneGeometry,
+    cfg: IKConfig,
+    generator: torch.Generator | None,
+    init: torch.Tensor | None,
 ) -> tuple[torch.Tensor, _Eval]:
     """Levenberg-Marquardt on every (candidate, seed); returns x (B, S, n) and its evaluation."""
-    seeds = _seeds(arm, tg, cfg, generator)  # (B, S, 6)
+    seeds = _seeds(arm, tg, cfg, generator, init)  # (B, S, 6)
     B, S, _ = seeds.shape
     n_hand = arm.hand.num_joints if cfg.mode == "geort" else 0
     n = 6 + n_hand
@@ -491,16 +500,24 @@ def _exact(arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig, x:
     return ArmIKResult(x[:, :6], q_hand, ev.pos_err, rot_deg, kpt, table, ev.obj, slack, reachable, free)
 
 
-def solve_ik(problem: IKProblem, generator: torch.Generator | None = None) -> IKResult:
-    """Solve :class:`IKProblem` (module docstring); randomness only from ``generator``."""
+def solve_ik(
+    problem: IKProblem,
+    generator: torch.Generator | None = None,
+    init: Sequence[torch.Tensor] | None = None,
+) -> IKResult:
+    """Solve :class:`IKProblem` (module docstring); randomness only from ``generator``.
+
+    ``init`` optionally gives extra seeds per arm, (B, S0, 6) each (e.g. the grasp's solution
+    when solving the pre-grasp and lift poses, so the arm keeps its branch)."""
     import time
 
     t0 = time.perf_counter()
     cfg = problem.config
     geort = cfg.mode == "geort"
     xs, oks, costs = [], [], []
-    for arm, tg in zip(problem.arms, problem.targets, strict=True):
-        x, ev = _solve_arm(arm, tg, problem.scene, cfg, generator)
+    inits = list(init) if init is not None else [None] * len(problem.arms)
+    for arm, tg, x0 in zip(problem.arms, problem.targets, inits, strict=True):
+        x, ev = _solve_arm(arm, tg, problem.scene, cfg, generator, x0)
         B, S, _ = x.shape
         xs.append(x)
         oks.append(_seed_ok(ev, cfg, geort).reshape(B, S))

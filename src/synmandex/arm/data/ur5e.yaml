@@ -28,7 +28,7 @@ capsules:
   - {body: 3, a: [-0.05, 0.0, 0.007], b: [-0.39, 0.0, 0.007], radius: 0.058}
   - {body: 4, a: [0.0, 0.0, 0.08], b: [0.0, 0.0, 0.135], radius: 0.048}
   - {body: 5, a: [0.0, 0.007, 0.07], b: [0.0, -0.021, 0.105], radius: 0.05}
-  - {body: 6, a: [0.0, 0.0, 0.055], b: [0.0, 0.0, 0.0996], radius: 0.045}
+  - {body: 6, a: [0.0, 0.0, 0.05], b: [0.0, 0.0, 0.065], radius: 0.043}
 # Bodies whose capsules are checked against the table and the object (the base and shoulder
 # stand on the table top).
 table_check_bodies: [2, 3, 4, 5, 6]

@@ -1,0 +1,382 @@
+"""Grasp-and-lift rollouts of the arms in MuJoCo: plan (batched IK and path checks), execute, label.
+
+:func:`plan_rollouts` turns B grasp tasks (a wrist pose and grasp joints per arm, the object's
+pose) into joint-space keyframes for every arm: pre-grasp (wrist backed off
+``pregrasp_backoff_m`` against the palm normal, fingers open), grasp, lift (wrist raised
+``lift_height_m``, fingers squeezed). GeoRT-IK solves the grasp with all its seeds, then the
+pre-grasp and lift starting from the grasp's solution so the arm keeps its branch. Straight
+joint-space paths pre-grasp -> grasp -> lift are checked at ``path_checks`` points against
+the table, the object and the other arm. Kinematic failures are labelled here:
+
+- ``wrist_unreachable``: a keyframe's IK is rejected (wrist, keypoint or limit thresholds);
+- ``approach_collision``: the pre-grasp or the approach path hits the table or the object, or
+  the arms meet;
+- ``arm_collision``: the grasp or the lift path does.
+
+:func:`execute_rollout` runs the rest in MuJoCo from the pre-grasp: approach, close,
+squeeze, lift, hold, every joint under a position servo, recording the arm and hand joints
+and the object's pose at every control step (``control_every`` physics steps). An arm link
+touching the table, the object or the other robot labels ``arm_collision``, any robot geom
+touching the table during the approach ``approach_collision``; otherwise the lift test of
+paper eq. lift decides between ``success`` and ``slip_or_object_loss``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from synmandex.arm.config import ArmConfig
+from synmandex.arm.ik import (
+    IKResult,
+    SceneGeometry,
+    _arm_arm_clearance,
+    _evaluate,
+    _expand,
+    build_ik_problem,
+    solve_ik,
+)
+from synmandex.arm.robot import ArmHand
+from synmandex.arm.scene import ArmScene
+from synmandex.errors import ShapeError
+from synmandex.objects.sdf import SDFGrid
+from synmandex.sim.record import palm_normal_wrist, squeeze_direction
+from synmandex.sim.scene import pose7
+
+LABELS = ("success", "wrist_unreachable", "approach_collision", "arm_collision", "slip_or_object_loss")
+PHASES = ("approach", "close", "squeeze", "lift", "hold")
+
+
+@dataclasses.dataclass(frozen=True)
+class RolloutPlan:
+    """Keyframes of B rollouts; per arm h, ``q_arm_<key>[h]`` (B, 6), ``q_hand_<key>[h]`` (B, J)."""
+
+    q_arm_pre: tuple[np.ndarray, ...]
+    q_arm_grasp: tuple[np.ndarray, ...]
+    q_arm_lift: tuple[np.ndarray, ...]
+    q_hand_open: tuple[np.ndarray, ...]
+    q_hand_grasp: tuple[np.ndarray, ...]
+    q_hand_squeeze: tuple[np.ndarray, ...]
+    T_world_object: np.ndarray  # (B, 4, 4)
+    label: tuple[str | None, ...]  # kinematic failure label, None when it goes to simulation
+    ik_grasp: IKResult
+    seconds: float
+
+    @property
+    def n(self) -> int:
+        """B."""
+        return len(self.label)
+
+
+@dataclasses.dataclass(frozen=True)
+class RolloutResult:
+    """One rollout: label, lift figures and synchronised trajectories (T control steps).
+
+    ``q_arm`` (T, H, 6) and ``q_hand`` (T, H, J) are the measured joints, ``object_pose7``
+    (T, 7) the object's pose, ``t`` (T,) seconds since the approach began; ``phases`` maps
+    each phase to its ``(start, stop)`` control-step range. Rollouts rejected before
+    simulation have T = 0.
+    """
+
+    label: str
+    lift_m: float  # max over the lift and hold phases of z_t - z_0 (nan without simulation)
+    final_rise_m: float
+    held: bool
+    t: np.ndarray
+    q_arm: np.ndarray
+    q_hand: np.ndarray
+    object_pose7: np.ndarray
+    phases: dict[str, tuple[int, int]]
+
+    @property
+    def success(self) -> bool:
+        """The label is ``success``."""
+        return self.label == "success"
+
+
+def _tensor(x: np.ndarray | torch.Tensor) -> torch.Tensor:
+    return torch.as_tensor(np.asarray(x, dtype=np.float64))
+
+
+def _path_points(q0: torch.Tensor, q1: torch.Tensor, n: int) -> torch.Tensor:
+    """(B, 6) x 2 -> (B, n, 6) points on the joint-space line."""
+    s = torch.linspace(0, 1, n, dtype=q0.dtype)[None, :, None]
+    return q0[:, None] + s * (q1 - q0)[:, None]
+
+
+def plan_rollouts(
+    arms: Sequence[ArmHand],
+    T_world_wrist: Sequence[np.ndarray],
+    q_hand: Sequence[np.ndarray],
+    T_world_object: np.ndarray,
+    sdf: SDFGrid | None,
+    config: ArmConfig | None = None,
+    generator: torch.Generator | None = None,
+) -> RolloutPlan:
+    """Keyframes and kinematic labels of B grasp tasks (module docstring).
+
+    Args:
+        arms: the layout's arms; ``T_world_wrist[h] (B, 4, 4)`` and ``q_hand[h] (B, J)`` the
+            grasp of arm h.
+        T_world_object: (B, 4, 4) or (4, 4) object poses; ``sdf`` its SDF (arm-object checks).
+        config: the arm stage settings; generator: IK's random seeds.
+    """
+    t0 = time.perf_counter()
+    cfg = config or ArmConfig()
+    rc = cfg.rollout
+    B = int(np.asarray(T_world_wrist[0]).shape[0])
+    Two = np.asarray(T_world_object, dtype=np.float64)
+    Two = np.broadcast_to(Two, (B, 4, 4)).copy() if Two.shape == (4, 4) else Two
+    if Two.shape != (B, 4, 4):
+        raise ShapeError(f"T_world_object must be (4, 4) or ({B}, 4, 4), got {Two.shape}")
+    h_table = cfg.layout.table_height
+    T_g = [_tensor(T) for T in T_world_wrist]
+    q_g = [_tensor(q) for q in q_hand]
+    scene = SceneGeometry(h_table, sdf, _tensor(Two))
+    ik_g = solve_ik(build_ik_problem(arms, T_g, q_g, scene, cfg.ik), generator)
+    q_open, q_sq, T_pre, T_lift = [], [], [], []
+    for arm, T, q in zip(arms, T_g, q_g, strict=True):
+        n_palm = torch.as_tensor(palm_normal_wrist(arm.hand))
+        Tp = T.clone()
+        Tp[:, :3, 3] -= rc.pregrasp_backoff_m * (T[:, :3, :3] @ n_palm)  # (B, 3)
+        T_pre.append(Tp)
+        Tl = T.clone()
+        Tl[:, 2, 3] += rc.lift_height_m
+        T_lift.append(Tl)
+        q_open.append(arm.hand.q_open[None].expand(B, -1).clone())
+        sq = q + rc.squeeze_rad * torch.as_tensor(squeeze_direction(arm.hand))
+        q_sq.append(torch.maximum(torch.minimum(sq, arm.hand.upper), arm.hand.lower))
+    init = [r.q_arm[:, None] for r in ik_g.arms]
+    local = dataclasses.replace(cfg.ik, analytic_seeds=False, random_seeds=0)
+    ik_p = solve_ik(build_ik_problem(arms, T_pre, q_open, scene, local), generator, init)
+    scene_lift = SceneGeometry(h_table, None, None)
+    ik_l = solve_ik(build_ik_problem(arms, T_lift, q_sq, scene_lift, local), generator, init)
+    # paths: approach (pre -> grasp) against table and object; lift (grasp -> lift) against the table
+    wrist = dataclasses.replace(cfg.ik, mode="wrist")
+    n = rc.path_checks
+    approach_ok = torch.ones(B, dtype=torch.bool)
+    lift_ok = torch.ones(B, dtype=torch.bool)
+    paths_a, paths_l, tgs = [], [], []
+    for h, arm in enumerate(arms):
+        tg = build_ik_problem([arm], [T_g[h]], [q_g[h]], scene, wrist).targets[0]
+        tgs.append(tg)
+        pa = _path_points(ik_p.arms[h].q_arm, ik_g.arms[h].q_arm, n)  # (B, n, 6)
+        pl = _path_points(ik_g.arms[h].q_arm, ik_l.arms[h].q_arm, n)
+        paths_a.append(pa)
+        paths_l.append(pl)
+        ev_a = _evaluate(arm, _expand(tg, n), _repeat_scene(scene, n), wrist, pa.reshape(B * n, 6))
+        ev_l = _evaluate(arm, _expand(tg, n), scene_lift, wrist, pl.reshape(B * n, 6))
+        tol = -cfg.ik.max_penetration_m
+        approach_ok &= (ev_a.table.reshape(B, n) >= tol).all(1) & (ev_a.obj.reshape(B, n) >= tol).all(1)
+        lift_ok &= (ev_l.table.reshape(B, n) >= tol).all(1)
+    if len(arms) == 2:
+        tol = -cfg.ik.max_penetration_m
+        da = _arm_arm_clearance(arms, tgs, paths_a)  # (B, n, n)
+        dl = _arm_arm_clearance(arms, tgs, paths_l)
+        approach_ok &= (torch.diagonal(da, dim1=1, dim2=2) >= tol).all(1)
+        lift_ok &= (torch.diagonal(dl, dim1=1, dim2=2) >= tol).all(1)
+    labels: list[str | None] = []
+    for b in range(B):
+        if not all(bool(r.reachable[b]) for ik in (ik_g, ik_p, ik_l) for r in ik.arms):
+            labels.append("wrist_unreachable")
+        elif not (all(bool(r.collision_free[b]) for r in ik_p.arms) and bool(approach_ok[b])):
+            labels.append("approach_collision")
+        elif not (bool(ik_g.valid[b]) and bool(lift_ok[b])):
+            labels.append("arm_collision")
+        else:
+            labels.append(None)
+
+    def np_(ts: Sequence[torch.Tensor]) -> tuple[np.ndarray, ...]:
+        return tuple(t.detach().cpu().numpy().astype(np.float64) for t in ts)
+
+    return RolloutPlan(
+        np_([r.q_arm for r in ik_p.arms]),
+        np_([r.q_arm for r in ik_g.arms]),
+        np_([r.q_arm for r in ik_l.arms]),
+        np_(q_open),
+        np_([r.q_hand for r in ik_g.arms]),
+        np_(q_sq),
+        Two,
+        tuple(labels),
+        ik_g,
+        time.perf_counter() - t0,
+    )
+
+
+def _repeat_scene(scene: SceneGeometry, n: int) -> SceneGeometry:
+    if scene.T_world_object is None or scene.T_world_object.ndim != 3:
+        return scene
+    return dataclasses.replace(scene, T_world_object=scene.T_world_object.repeat_interleave(n, 0))
+
+
+def _empty(label: str, H: int, J: int) -> RolloutResult:
+    return RolloutResult(
+        label,
+        math.nan,
+        math.nan,
+        False,
+        np.zeros(0),
+        np.zeros((0, H, 6)),
+        np.zeros((0, H, J)),
+        np.zeros((0, 7)),
+        {},
+    )
+
+
+def execute_rollout(
+    scene: ArmScene, plan: RolloutPlan, b: int, config: ArmConfig | None = None
+) -> RolloutResult:
+    """Run rollout ``b`` of ``plan`` in ``scene`` (module docstring); kinematic failures return
+    their label without simulating."""
+    cfg = (config or ArmConfig()).rollout
+    H = len(scene.arms)
+    J = scene.arms[0].hand.num_joints
+    pre_label = plan.label[b]
+    if pre_label is not None:
+        return _empty(pre_label, H, J)
+    qa_pre = [q[b] for q in plan.q_arm_pre]
+    qa_g = [q[b] for q in plan.q_arm_grasp]
+    qa_l = [q[b] for q in plan.q_arm_lift]
+    qh_o = [q[b] for q in plan.q_hand_open]
+    qh_g = [q[b] for q in plan.q_hand_grasp]
+    qh_s = [q[b] for q in plan.q_hand_squeeze]
+    scene.reset(qa_pre, qh_o, pose7(plan.T_world_object[b]))
+    dt = cfg.timestep * cfg.control_every
+    scene.step(max(1, round(0.05 / cfg.timestep)))  # let the object settle on the table
+    z0 = float(scene.object_pose7()[2])
+    schedule = [
+        ("approach", cfg.approach_s, (qa_pre, qa_g), (qh_o, qh_o)),
+        ("close", cfg.close_s, (qa_g, qa_g), (qh_o, qh_g)),
+        ("squeeze", cfg.squeeze_s, (qa_g, qa_g), (qh_g, qh_s)),
+        ("lift", cfg.lift_s, (qa_g, qa_l), (qh_s, qh_s)),
+        ("hold", cfg.hold_s, (qa_l, qa_l), (qh_s, qh_s)),
+    ]
+    ts, qas, qhs, objs = [], [], [], []
+    phases: dict[str, tuple[int, int]] = {}
+    arm_hit = approach_table = False
+    held = False
+    step = 0
+    for name, duration, (a0, a1), (h0, h1) in schedule:
+        ticks = max(1, round(duration / dt)) if duration > 0 else 0
+        start = step
+        for i in range(ticks):
+            s = (i + 1) / ticks
+            scene.set_targets(
+                [x + s * (y - x) for x, y in zip(a0, a1, strict=True)],
+                [x + s * (y - x) for x, y in zip(h0, h1, strict=True)],
+            )
+            scene.step(cfg.control_every)
+            step += 1
+            qa, qh = scene.joint_state()
+            ts.append(step * dt)
+            qas.append(np.stack(qa))
+            qhs.append(np.stack(qh))
+            objs.append(scene.object_pose7())
+            hit, table, held = scene.contact_flags()
+            arm_hit |= hit
+            approach_table |= table and name == "approach"
+        phases[name] = (start, step)
+    z = np.array([o[2] for o in objs]) - z0
+    after = z[phases["lift"][0] :]
+    lift_m = float(after.max()) if after.size else math.nan
+    final = float(z[-1])
+    if arm_hit:
+        label = "arm_collision"
+    elif approach_table:
+        label = "approach_collision"
+    elif lift_m > cfg.lift_threshold_m and final > cfg.lift_threshold_m and held:
+        label = "success"
+    else:
+        label = "slip_or_object_loss"
+    return RolloutResult(
+        label, lift_m, final, held, np.asarray(ts), np.stack(qas), np.stack(qhs), np.stack(objs), phases
+    )
+
+
+def summarize(results: Sequence[RolloutResult], plan: RolloutPlan, seconds: float) -> dict[str, Any]:
+    """The ``arm rollout --json`` summary: n, ik_rate, lift_rate, failures, seconds, rollouts_per_second."""
+    n = len(results)
+    counts = {k: 0 for k in LABELS if k != "success"}
+    for r in results:
+        if r.label != "success":
+            counts[r.label] += 1
+    return {
+        "n": n,
+        "ik_rate": float(plan.ik_grasp.valid.float().mean()) if n else 0.0,
+        "lift_rate": sum(r.success for r in results) / n if n else 0.0,
+        "failures": counts,
+        "seconds": seconds,
+        "rollouts_per_second": n / seconds if seconds > 0 else 0.0,
+    }
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        Path(tmp).replace(path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_rollouts(out_dir: str | Path, results: Sequence[RolloutResult], meta: dict[str, Any]) -> None:
+    """Write ``rollouts.npz`` (``r{i}_<field>`` arrays) and ``rollouts.json`` (labels, phases,
+    lift figures, ``meta``) atomically into ``out_dir``."""
+    d = Path(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    arrays: dict[str, np.ndarray] = {}
+    rows = []
+    for i, r in enumerate(results):
+        for key in ("t", "q_arm", "q_hand", "object_pose7"):
+            arrays[f"r{i}_{key}"] = getattr(r, key)
+        rows.append(
+            {
+                "label": r.label,
+                "lift_m": None if math.isnan(r.lift_m) else r.lift_m,
+                "final_rise_m": None if math.isnan(r.final_rise_m) else r.final_rise_m,
+                "held": r.held,
+                "phases": {k: list(v) for k, v in r.phases.items()},
+            }
+        )
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]
+    _atomic_write(d / "rollouts.npz", buf.getvalue())
+    _atomic_write(
+        d / "rollouts.json", (json.dumps({"meta": meta, "rollouts": rows}, indent=1) + "\n").encode()
+    )
+
+
+def load_rollouts(out_dir: str | Path) -> tuple[dict[str, Any], list[RolloutResult]]:
+    """Read what :func:`save_rollouts` wrote."""
+    d = Path(out_dir)
+    info = json.loads((d / "rollouts.json").read_text())
+    with np.load(d / "rollouts.npz") as z:
+        out = []
+        for i, row in enumerate(info["rollouts"]):
+            out.append(
+                RolloutResult(
+                    row["label"],
+                    math.nan if row["lift_m"] is None else row["lift_m"],
+                    math.nan if row["final_rise_m"] is None else row["final_rise_m"],
+                    bool(row["held"]),
+                    z[f"r{i}_t"],
+                    z[f"r{i}_q_arm"],
+                    z[f"r{i}_q_hand"],
+                    z[f"r{i}_object_pose7"],
+                    {k: (int(v[0]), int(v[1])) for k, v in row["phases"].items()},
+                )
+            )
+    return info["meta"], out
