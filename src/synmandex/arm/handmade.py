@@ -71,3 +71,16 @@ def box_side_grasps(
         out_T.append(T)
         out_q.append(q)
     return out_T, out_q
+
+
+def table_pose(
+    T_table_object: np.ndarray, table_height: float, xy: tuple[float, float], yaw: float = 0.0
+) -> np.ndarray:
+    """``T_world_object`` (4, 4): a resting pose on a table at z = 0 (``T_table_object``, e.g. a
+    prepared object's most stable pose) turned by ``yaw`` about z and moved to ``xy`` on the
+    table top at ``table_height``."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    T[:3, 3] = [xy[0], xy[1], table_height]
+    return T @ np.asarray(T_table_object, dtype=np.float64)

@@ -158,7 +158,9 @@ def plan_rollouts(
         sq = q + rc.squeeze_rad * torch.as_tensor(squeeze_direction(arm.hand))
         q_sq.append(torch.maximum(torch.minimum(sq, arm.hand.upper), arm.hand.lower))
     init = [r.q_arm[:, None] for r in ik_g.arms]
-    local = dataclasses.replace(cfg.ik, analytic_seeds=False, random_seeds=0)
+    # pre-grasp and lift: local solves from the grasp's branch for reachability alone; their
+    # collisions are checked afterwards, so an obstructed pre-grasp is labelled as such
+    local = dataclasses.replace(cfg.ik, analytic_seeds=False, random_seeds=0, lambda_coll=0.0)
     ik_p = solve_ik(build_ik_problem(arms, T_pre, q_open, scene, local), generator, init)
     scene_lift = SceneGeometry(h_table, None, None)
     ik_l = solve_ik(build_ik_problem(arms, T_lift, q_sq, scene_lift, local), generator, init)
@@ -302,23 +304,6 @@ def execute_rollout(
     return RolloutResult(
         label, lift_m, final, held, np.asarray(ts), np.stack(qas), np.stack(qhs), np.stack(objs), phases
     )
-
-
-def summarize(results: Sequence[RolloutResult], plan: RolloutPlan, seconds: float) -> dict[str, Any]:
-    """The ``arm rollout --json`` summary: n, ik_rate, lift_rate, failures, seconds, rollouts_per_second."""
-    n = len(results)
-    counts = {k: 0 for k in LABELS if k != "success"}
-    for r in results:
-        if r.label != "success":
-            counts[r.label] += 1
-    return {
-        "n": n,
-        "ik_rate": float(plan.ik_grasp.valid.float().mean()) if n else 0.0,
-        "lift_rate": sum(r.success for r in results) / n if n else 0.0,
-        "failures": counts,
-        "seconds": seconds,
-        "rollouts_per_second": n / seconds if seconds > 0 else 0.0,
-    }
 
 
 def _atomic_write(path: Path, data: bytes) -> None:

@@ -23,7 +23,7 @@ def _version_callback(value: bool) -> None:
 
 def build_app() -> typer.Typer:
     """Assemble the CLI from the per-stage command modules."""
-    from synmandex.cli import doctor, grasp, hands, human, objects, sim
+    from synmandex.cli import arm, doctor, grasp, hands, human, objects, sim
 
     app = typer.Typer(
         name="synmandex",
@@ -47,6 +47,7 @@ def build_app() -> typer.Typer:
     human.register(app)
     sim.register(app)
     grasp.register(app)
+    arm.register(app)
     return app
 
 

@@ -1,0 +1,105 @@
+"""Roll out the grasps of optimiser runs on the arms: load, place, plan, execute, summarise.
+
+:func:`rollout_runs` reads run folders (``synmandex grasp optimize`` output), places each
+object on the layout's table in its most stable pose at ``object_xy``, assigns each grasp's
+hands to the layout's arms by hand name, plans every grasp of a run in one batch
+(:func:`~synmandex.arm.rollout.plan_rollouts`) and executes them in one compiled scene.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from synmandex.arm.config import ArmConfig
+from synmandex.arm.handmade import table_pose
+from synmandex.arm.robot import build_arms
+from synmandex.arm.rollout import RolloutPlan, RolloutResult, execute_rollout, plan_rollouts
+from synmandex.arm.scene import ArmScene, arm_scene_xml
+from synmandex.errors import ConfigError
+
+
+@dataclasses.dataclass(frozen=True)
+class RunRollouts:
+    """The rollouts of one run folder."""
+
+    path: Path
+    object: str
+    plan: RolloutPlan
+    results: tuple[RolloutResult, ...]
+
+
+def rollout_runs(
+    grasp_dir: str | Path,
+    config: ArmConfig | None = None,
+    valid_only: bool = False,
+    limit: int | None = None,
+    seed: int = 0,
+) -> tuple[list[RunRollouts], float]:
+    """Roll out every grasp under ``grasp_dir``; returns the per-run rollouts and the seconds.
+
+    Raises:
+        ConfigError: a run's hands are not the layout's (e.g. a bimanual run on ``right``).
+    """
+    from synmandex.objects import prepare
+    from synmandex.sim.loader import find_runs, load_run
+
+    cfg = config or ArmConfig()
+    lay = cfg.layout
+    arms = build_arms(lay)
+    t0 = time.perf_counter()
+    out = []
+    for run_dir in find_runs(grasp_dir):
+        run = load_run(run_dir, valid_only=False)
+        obj = prepare(run.object)
+        T_wo = table_pose(obj.stable_poses[0].T_table_object, lay.table_height, lay.object_xy)
+        run = load_run(run_dir, valid_only=valid_only, T_world_object=T_wo)
+        if sorted(run.hands) != sorted(lay.hand_names):
+            raise ConfigError(
+                f"{run_dir}: the run's hands {list(run.hands)} are not the layout's {list(lay.hand_names)}; "
+                "pick the layout that matches (bimanual, right, left)"
+            )
+        records = run.records[:limit] if limit is not None else run.records
+        if not records:
+            continue
+        order = [list(run.hands).index(a.hand.name) for a in arms]
+        T_w = [np.stack([r.hands[k].T_world_wrist_grasp for r in records]) for k in order]
+        q_h = [np.stack([r.hands[k].q_grasp for r in records]) for k in order]
+        plan = plan_rollouts(
+            arms, T_w, q_h, np.stack([r.T_world_object for r in records]), obj.sdf, cfg,
+            torch.Generator().manual_seed(seed),
+        )  # fmt: skip
+        scene = ArmScene(arm_scene_xml(arms, lay, obj.convex_parts, obj.mass, cfg.rollout), arms)
+        results = tuple(execute_rollout(scene, plan, b, cfg) for b in range(plan.n))
+        out.append(RunRollouts(run_dir, run.object, plan, results))
+    return out, time.perf_counter() - t0
+
+
+def merge_summaries(runs: Sequence[RunRollouts], seconds: float) -> dict[str, object]:
+    """One summary over several runs (keys of :func:`~synmandex.arm.rollout.summarize`)."""
+    from synmandex.arm.rollout import LABELS
+
+    n = sum(len(r.results) for r in runs)
+    counts = {k: 0 for k in LABELS if k != "success"}
+    ok = 0
+    ik = 0.0
+    for r in runs:
+        ik += float(r.plan.ik_grasp.valid.float().sum())
+        for res in r.results:
+            if res.success:
+                ok += 1
+            else:
+                counts[res.label] += 1
+    return {
+        "n": n,
+        "ik_rate": ik / n if n else 0.0,
+        "lift_rate": ok / n if n else 0.0,
+        "failures": counts,
+        "seconds": seconds,
+        "rollouts_per_second": n / seconds if seconds > 0 else 0.0,
+    }

@@ -1,0 +1,113 @@
+"""GeoRT-IK: reachable targets, agreement with the closed form, Jacobians, determinism."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+import torch
+
+from synmandex.arm import ArmHand, ArmPlacement, IKConfig, SceneGeometry, build_ik_problem, solve_ik
+from synmandex.arm.ik import _evaluate, _expand
+from synmandex.arm.ur5e import wrap_to_pi
+from synmandex.errors import ShapeError, UnknownNameError
+
+F64 = torch.float64
+FAR = SceneGeometry(table_height=-10.0)  # no table in reach
+
+
+@pytest.fixture(scope="module")
+def arm() -> ArmHand:
+    return ArmHand(ArmPlacement(), 0.714)
+
+
+def _targets(arm: ArmHand, B: int, seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    q = (torch.rand(B, 6, generator=g, dtype=F64) * 2 - 1) * math.pi
+    q_hand = arm.hand.sample_q(B, g)
+    return q, arm.wrist_pose(q), q_hand
+
+
+def test_reachable_targets_are_solved(arm: ArmHand) -> None:
+    _, T, qh = _targets(arm, 24, 0)
+    res = solve_ik(build_ik_problem([arm], [T], [qh], FAR), torch.Generator().manual_seed(1))
+    a = res.arms[0]
+    assert float(res.valid.float().mean()) >= 0.99
+    assert float(a.wrist_pos_err_m.max()) <= 0.005
+    assert float(a.wrist_rot_err_deg.max()) <= 2.0
+    # the exact hand kinematics at the solution reproduce the grasp's keypoints
+    assert float(a.keypoint_err_m.max()) <= 0.005
+    assert a.q_arm.shape == (24, 6)
+    assert a.q_hand.shape == (24, arm.hand.num_joints)
+
+
+def test_random_seed_solutions_agree_with_the_closed_form(arm: ArmHand) -> None:
+    _, T, qh = _targets(arm, 16, 2)
+    cfg = IKConfig(mode="wrist", analytic_seeds=False, random_seeds=8, iterations=40, lambda_reg=0.0)
+    res = solve_ik(build_ik_problem([arm], [T], [qh], FAR, cfg), torch.Generator().manual_seed(3))
+    a = res.arms[0]
+    ana = arm.analytic_ik(T)
+    d = wrap_to_pi(ana.q - a.q_arm[:, None]).abs().amax(-1)  # (B, 8)
+    d = torch.where(ana.valid, d, torch.inf).min(1).values
+    solved = a.reachable
+    assert float(solved.float().mean()) >= 0.9
+    # a solution found from random seeds is one of the eight closed-form branches
+    assert float(d[solved].max()) < 2e-3
+
+
+def test_jacobian_matches_finite_differences(arm: ArmHand) -> None:
+    q, T, qh = _targets(arm, 4, 4)
+    cfg = IKConfig(lambda_rot=0.0, collision_margin=0.5)  # table rows active, rotation rows off
+    scene = SceneGeometry(table_height=float(T[:, 2, 3].min()) - 0.05)
+    tg = build_ik_problem([arm], [T], [qh], scene, cfg).targets[0]
+    g = torch.Generator().manual_seed(5)
+    x = torch.cat(
+        [
+            q + 0.05 * torch.randn(4, 6, generator=g, dtype=F64),
+            0.02 * torch.randn(4, 12, generator=g, dtype=F64),
+        ],
+        1,
+    )
+    ev = _evaluate(arm, _expand(tg, 1), scene, cfg, x)
+    h = 1e-6
+    cols = []
+    for k in range(x.shape[1]):
+        xp = x.clone()
+        xp[:, k] += h
+        cols.append((_evaluate(arm, _expand(tg, 1), scene, cfg, xp).residual - ev.residual) / h)
+    J = torch.stack(cols, 2)  # (B, m, n)
+    assert torch.allclose(ev.JtJ, J.transpose(1, 2) @ J, atol=1e-4, rtol=1e-4)
+    assert torch.allclose(ev.Jtr, (J.transpose(1, 2) @ ev.residual[..., None])[..., 0], atol=1e-5, rtol=1e-4)
+
+
+def test_seeded_runs_are_identical(arm: ArmHand) -> None:
+    _, T, qh = _targets(arm, 6, 6)
+    p = build_ik_problem([arm], [T], [qh], FAR, IKConfig(iterations=5))
+    a = solve_ik(p, torch.Generator().manual_seed(7)).arms[0].q_arm
+    b = solve_ik(p, torch.Generator().manual_seed(7)).arms[0].q_arm
+    assert torch.equal(a, b)
+
+
+def test_unreachable_target_is_rejected(arm: ArmHand) -> None:
+    _, T, qh = _targets(arm, 2, 8)
+    T = T.clone()
+    T[:, 0, 3] += 2.0  # 2 m beyond the reach
+    res = solve_ik(build_ik_problem([arm], [T], [qh], FAR, IKConfig(iterations=5)))
+    assert not res.valid.any()
+    assert not res.arms[0].reachable.any()
+    assert float(res.arms[0].wrist_pos_err_m.min()) > 0.3
+
+
+def test_bad_inputs(arm: ArmHand) -> None:
+    _, T, qh = _targets(arm, 2, 9)
+    with pytest.raises(ShapeError, match="hand joints"):
+        build_ik_problem([arm], [T], [qh[:, :5]], FAR)
+    with pytest.raises(ShapeError, match="one target per arm"):
+        build_ik_problem([arm], [T, T], [qh], FAR)
+    from synmandex.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="needs seeds"):
+        solve_ik(build_ik_problem([arm], [T], [qh], FAR, IKConfig(analytic_seeds=False, random_seeds=0)))
+    with pytest.raises(UnknownNameError, match="known: geort, wrist"):
+        dataclasses.replace(IKConfig(), mode="cuRobo")  # type: ignore[arg-type]

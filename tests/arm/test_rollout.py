@@ -1,0 +1,107 @@
+"""Grasp-and-lift rollouts: a hand-made bimanual box lift, kinematic failure labels, records."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from synmandex.arm import ArmConfig, build_arms, default_layout
+from synmandex.arm.handmade import box_side_grasps, table_pose
+from synmandex.arm.rollout import execute_rollout, load_rollouts, plan_rollouts, save_rollouts
+from synmandex.arm.scene import ArmScene, arm_scene_xml
+from synmandex.objects import PreparedObject, prepare
+
+YAW = np.pi / 2  # the box's long side across the two palms
+
+
+@pytest.fixture(scope="module")
+def box() -> PreparedObject:
+    return prepare("box")
+
+
+def _box_task(box: PreparedObject, layout_name: str) -> tuple[ArmConfig, list, np.ndarray, list, list]:  # type: ignore[type-arg]
+    cfg = ArmConfig(layout=default_layout(layout_name))
+    lay = cfg.layout
+    arms = build_arms(lay)
+    T_wo = table_pose(box.stable_poses[0].T_table_object, lay.table_height, lay.object_xy, YAW)
+    half = np.abs(T_wo[:3, :3]) @ (box.frame.dims_m / 2)
+    Ts, qs = box_side_grasps(arms, half, T_wo, table_height=lay.table_height)
+    return cfg, arms, T_wo, Ts, qs
+
+
+def test_handmade_bimanual_box_is_lifted_and_held(box: PreparedObject, tmp_path: Path) -> None:
+    cfg, arms, T_wo, Ts, qs = _box_task(box, "bimanual")
+    plan = plan_rollouts(arms, [T[None] for T in Ts], [q[None] for q in qs], T_wo, box.sdf, cfg,
+                         torch.Generator().manual_seed(0))  # fmt: skip
+    assert plan.label == (None,)
+    assert bool(plan.ik_grasp.valid[0])
+    scene = ArmScene(arm_scene_xml(arms, cfg.layout, box.convex_parts, box.mass, cfg.rollout), arms)
+    r = execute_rollout(scene, plan, 0, cfg)
+    assert r.label == "success", (r.label, r.lift_m, r.final_rise_m, r.held)
+    assert r.lift_m > 0.1
+    assert r.final_rise_m > 0.1
+    # synchronised states at every control step, phases back to back
+    T = r.t.shape[0]
+    assert r.q_arm.shape == (T, 2, 6)
+    assert r.q_hand.shape == (T, 2, 12)
+    assert r.object_pose7.shape == (T, 7)
+    assert np.all(np.diff(r.t) > 0)
+    bounds = [r.phases[p] for p in ("approach", "close", "squeeze", "lift", "hold")]
+    assert bounds[0][0] == 0
+    assert bounds[-1][1] == T
+    assert all(a[1] == b[0] for a, b in itertools.pairwise(bounds))
+    # the arms track their keyframes: at the end of the approach the joints sit near the grasp
+    # (the palms press 6 mm into the box by design, so the servos hold a small offset)
+    k = bounds[0][1] - 1
+    assert np.abs(r.q_arm[k, 0] - plan.q_arm_grasp[0][0]).max() < 0.05
+    # the object did not rise before the lift began
+    z = r.object_pose7[:, 2] - r.object_pose7[0, 2]
+    assert z[: bounds[3][0]].max() < 0.02
+    # round trip through the records
+    save_rollouts(tmp_path / "ro", [r], {"object": "box"})
+    meta, back = load_rollouts(tmp_path / "ro")
+    assert meta == {"object": "box"}
+    assert back[0].label == r.label
+    assert back[0].phases == r.phases
+    np.testing.assert_array_equal(back[0].q_arm, r.q_arm)
+
+
+def test_unreachable_and_obstructed_grasps_are_labelled(box: PreparedObject) -> None:
+    cfg, arms, T_wo, Ts, qs = _box_task(box, "right")
+    T_far = Ts[0].copy()
+    T_far[0, 3] += 1.5  # beyond the arm's reach
+    # palm up under the box height: the backed-off pre-grasp lies inside the table
+    T_up = np.eye(4)
+    n_w = np.array([0.0, 1.0, 0.0])  # the right XHand's palm normal in the wrist frame
+    R = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # n_w -> +z, fingers -> +y
+    assert np.allclose(R @ n_w, [0, 0, 1])
+    T_up[:3, :3] = R
+    T_up[:3, 3] = [0.45, -0.1, cfg.layout.table_height + 0.06]
+    tasks = [Ts[0], T_far, T_up]
+    q = np.stack([qs[0]] * 3)
+    plan = plan_rollouts(arms, [np.stack(tasks)], [q], T_wo, box.sdf, cfg, torch.Generator().manual_seed(0))
+    assert plan.label[0] is None
+    assert plan.label[1] == "wrist_unreachable"
+    assert plan.label[2] == "approach_collision"
+    scene = ArmScene(arm_scene_xml(arms, cfg.layout, box.convex_parts, box.mass, cfg.rollout), arms)
+    r = execute_rollout(scene, plan, 1, cfg)
+    assert r.label == "wrist_unreachable"
+    assert r.t.shape == (0,)
+
+
+def test_rollout_config_validation() -> None:
+    from synmandex.arm import RolloutConfig
+    from synmandex.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="lift_height_m must exceed lift_threshold_m"):
+        RolloutConfig(lift_height_m=0.05)
+    with pytest.raises(ConfigError, match="timestep"):
+        RolloutConfig(timestep=0.5)
+    cfg = ArmConfig()
+    assert ArmConfig.from_yaml(cfg.to_yaml()) == cfg
+    assert dataclasses.replace(cfg.rollout, hold_s=0.0).hold_s == 0.0
