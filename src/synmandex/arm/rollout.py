@@ -27,8 +27,6 @@ import dataclasses
 import io
 import json
 import math
-import os
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -50,6 +48,7 @@ from synmandex.arm.ik import (
 from synmandex.arm.robot import ArmHand
 from synmandex.arm.scene import ArmScene
 from synmandex.errors import ShapeError
+from synmandex.grasp.records import _atomic_write  # the project's one atomic writer
 from synmandex.objects.sdf import SDFGrid
 from synmandex.sim.record import palm_normal_wrist, squeeze_direction
 from synmandex.sim.scene import pose7
@@ -304,17 +303,6 @@ def execute_rollout(
     return RolloutResult(
         label, lift_m, final, held, np.asarray(ts), np.stack(qas), np.stack(qhs), np.stack(objs), phases
     )
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        Path(tmp).replace(path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def save_rollouts(out_dir: str | Path, results: Sequence[RolloutResult], meta: dict[str, Any]) -> None:

@@ -3,8 +3,8 @@
 # support article; standard Denavit-Hartenberg convention, metres and radians) and the joint
 # ranges of the UR5e data sheet (every joint +-360 deg; the elbow is limited to +-180 deg as in
 # Universal Robots' ROS description, beyond which the arm folds into itself).
-# Frames (docs/arm.md): base = DH frame 0 (z up along joint 1, x towards where the arm points
-# at q = 0 is -x); body k = DH frame k-1 rotated by q_k about its z; flange = DH frame 6.
+# Frames (docs/arm.md): base = DH frame 0 (z up along joint 1; the arm at q = 0 stretches along -x);
+# body k = DH frame k-1 rotated by q_k about its z; flange = DH frame 6.
 name: ur5e
 dh:
   d: [0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996]

@@ -1,0 +1,161 @@
+"""Arm stage figures: GeoRT-IK on reachable targets, the wrist-only vs GeoRT-IK ablation,
+and bimanual grasp-and-lift rollouts of a box.
+
+Usage: ``OMP_NUM_THREADS=1 python benchmarks/bench_arm.py [--grasps RUN_DIR] [--n 240] [--rollouts 20]``.
+``--grasps`` adds the ablation on optimised grasps (``synmandex grasp optimize --bimanual`` output).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import os
+import time
+
+import numpy as np
+import torch
+
+from _common import best_of, emit
+from synmandex.arm import (
+    ArmConfig,
+    IKConfig,
+    SceneGeometry,
+    build_arms,
+    build_ik_problem,
+    default_layout,
+    solve_ik,
+)
+from synmandex.arm.handmade import box_side_grasps, table_pose
+from synmandex.arm.rollout import execute_rollout, plan_rollouts
+from synmandex.arm.scene import ArmScene, arm_scene_xml
+
+
+def ik_random(n: int, mode: str) -> dict[str, object]:
+    arm = build_arms(default_layout("right"))[0]
+    g = torch.Generator().manual_seed(0)
+    q = (torch.rand(n, 6, generator=g, dtype=torch.float64) * 2 - 1) * math.pi
+    T = arm.wrist_pose(q)
+    qh = arm.hand.sample_q(n, g)
+    cfg = IKConfig(mode=mode)  # type: ignore[arg-type]
+    box: dict[str, object] = {}
+
+    def run() -> None:
+        res = solve_ik(
+            build_ik_problem([arm], [T], [qh], SceneGeometry(-10.0), cfg), torch.Generator().manual_seed(1)
+        )
+        a = res.arms[0]
+        ok = (a.wrist_pos_err_m <= 0.005) & (a.wrist_rot_err_deg <= 2.0)
+        ana = arm.analytic_ik(T)
+        from synmandex.arm.ur5e import wrap_to_pi
+
+        d = wrap_to_pi(ana.q - a.q_arm[:, None]).abs().amax(-1)
+        d = torch.where(ana.valid, d, torch.inf).min(1).values
+        box.update(
+            solved_rate=float(res.valid.float().mean()),
+            within_5mm_2deg=float(ok.float().mean()),
+            wrist_err_mm_max=float(a.wrist_pos_err_m.max()) * 1e3,
+            wrist_err_deg_max=float(a.wrist_rot_err_deg.max()),
+            keypoint_err_mm_mean=float(a.keypoint_err_m.mean()) * 1e3,
+            closed_form_branch_within_1mrad=float((d < 1e-3).float().mean()),
+        )
+
+    box["seconds_best_of_2"] = best_of(run, repeats=2, warmup=0)
+    return box
+
+
+def handmade_tasks(n: int, seed: int = 0) -> tuple[ArmConfig, list, list, list, np.ndarray, object]:  # type: ignore[type-arg]
+    """n bimanual box grasps: the hand-made side squeeze with the box shifted (+-2 cm) and turned
+    (+-10 deg) on the table, the wrists placed for the unshifted box (realistic targeting error)."""
+    from synmandex.objects import prepare
+
+    cfg = ArmConfig()
+    lay = cfg.layout
+    arms = build_arms(lay)
+    box = prepare("box")
+    rng = np.random.default_rng(seed)
+    Ts: list[list[np.ndarray]] = [[], []]
+    qs: list[list[np.ndarray]] = [[], []]
+    Two = []
+    for _ in range(n):
+        yaw = math.pi / 2 + math.radians(rng.uniform(-10, 10))
+        xy = (lay.object_xy[0] + rng.uniform(-0.02, 0.02), lay.object_xy[1] + rng.uniform(-0.02, 0.02))
+        T_nominal = table_pose(
+            box.stable_poses[0].T_table_object, lay.table_height, lay.object_xy, math.pi / 2
+        )
+        half = np.abs(T_nominal[:3, :3]) @ (box.frame.dims_m / 2)
+        T, q = box_side_grasps(arms, half, T_nominal, table_height=lay.table_height)
+        for h in range(2):
+            Ts[h].append(T[h])
+            qs[h].append(q[h])
+        Two.append(table_pose(box.stable_poses[0].T_table_object, lay.table_height, xy, yaw))
+    return cfg, arms, [np.stack(t) for t in Ts], [np.stack(q) for q in qs], np.stack(Two), box
+
+
+def rollouts(n: int, mode: str) -> dict[str, object]:
+    cfg, arms, Ts, qs, Two, box = handmade_tasks(n)
+    cfg = dataclasses.replace(cfg, ik=dataclasses.replace(cfg.ik, mode=mode))  # type: ignore[arg-type]
+    t0 = time.perf_counter()
+    plan = plan_rollouts(arms, Ts, qs, Two, box.sdf, cfg, torch.Generator().manual_seed(0))  # type: ignore[attr-defined]
+    t_plan = time.perf_counter() - t0
+    scene = ArmScene(arm_scene_xml(arms, cfg.layout, box.convex_parts, box.mass, cfg.rollout), arms)  # type: ignore[attr-defined]
+    t1 = time.perf_counter()
+    res = [execute_rollout(scene, plan, b, cfg) for b in range(n)]
+    t_exec = time.perf_counter() - t1
+    labels: dict[str, int] = {}
+    for r in res:
+        labels[r.label] = labels.get(r.label, 0) + 1
+    a0, a1 = plan.ik_grasp.arms
+    return {
+        "n": n,
+        "mode": mode,
+        "ik_valid_rate": float(plan.ik_grasp.valid.float().mean()),
+        "wrist_err_mm_mean": float(torch.cat([a0.wrist_pos_err_m, a1.wrist_pos_err_m]).mean()) * 1e3,
+        "wrist_err_deg_mean": float(torch.cat([a0.wrist_rot_err_deg, a1.wrist_rot_err_deg]).mean()),
+        "keypoint_err_mm_mean": float(torch.cat([a0.keypoint_err_m, a1.keypoint_err_m]).mean()) * 1e3,
+        "lift_rate": labels.get("success", 0) / n,
+        "labels": labels,
+        "plan_seconds": t_plan,
+        "execute_seconds": t_exec,
+        "rollouts_per_second": n / (t_plan + t_exec),
+        "executed_rollouts_per_second": n / t_exec,
+    }
+
+
+def ablation_on_runs(path: str) -> dict[str, object]:
+    from synmandex.arm.run import merge_summaries, rollout_runs
+
+    out = {}
+    for mode in ("wrist", "geort"):
+        cfg = ArmConfig()
+        cfg = dataclasses.replace(cfg, ik=dataclasses.replace(cfg.ik, mode=mode))  # type: ignore[arg-type]
+        runs, secs = rollout_runs(path, cfg)
+        s = merge_summaries(runs, secs)
+        arms = [a for r in runs for a in r.plan.ik_grasp.arms]
+        s["per_arm_reachable_rate"] = float(torch.cat([a.reachable for a in arms]).float().mean())
+        s["keypoint_err_mm_median"] = float(torch.cat([a.keypoint_err_m for a in arms]).median()) * 1e3
+        s["wrist_err_mm_median"] = float(torch.cat([a.wrist_pos_err_m for a in arms]).median()) * 1e3
+        out[mode] = s
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=240)
+    ap.add_argument("--rollouts", type=int, default=20)
+    ap.add_argument("--grasps", default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
+    results: dict[str, object] = {"load_avg_start": os.getloadavg()}
+    results["ik_random_geort"] = ik_random(args.n, "geort")
+    results["ik_random_wrist"] = ik_random(args.n, "wrist")
+    results["rollouts_geort"] = rollouts(args.rollouts, "geort")
+    results["rollouts_wrist"] = rollouts(args.rollouts, "wrist")
+    if args.grasps:
+        results["ablation_optimised_grasps"] = ablation_on_runs(args.grasps)
+    results["load_avg_end"] = os.getloadavg()
+    emit("arm", results)
+
+
+if __name__ == "__main__":
+    main()
