@@ -104,6 +104,7 @@ class IKConfig(Config):
     over the 6 arm joints and (mode ``geort``) hand-joint offsets ``|dtheta| <= hand_delta_max``
     from the grasp's joints; mode ``wrist`` fixes the hand joints and drops the keypoint term.
     Seeds: the closed-form branches of the wrist target plus ``random_seeds`` uniform draws.
+    Iterations stop early once every step is below ``step_tol`` (rad) in every joint.
 
     Rejection: wrist error above ``max_wrist_pos_m`` / ``max_wrist_rot_deg``, mean keypoint
     error above ``max_keypoint_m``, a clearance below ``-max_penetration_m`` (table, object,
@@ -127,7 +128,7 @@ class IKConfig(Config):
     max_keypoint_m: float = 0.01
     max_penetration_m: float = 0.002
     max_limit_slack: float = 1e-6
-    fd_step: float = 1e-6
+    step_tol: float = 1e-6
 
     def __post_init__(self) -> None:
         check_choice("mode", self.mode, ("geort", "wrist"))
@@ -135,7 +136,7 @@ class IKConfig(Config):
             raise ConfigError(f"random_seeds must be an integer >= 0, got random_seeds={self.random_seeds!r}")
         if not (isinstance(self.iterations, int) and self.iterations >= 1):
             raise ConfigError(f"iterations must be an integer >= 1, got iterations={self.iterations!r}")
-        for name in ("damping", "fd_step", "max_wrist_pos_m", "max_wrist_rot_deg", "max_keypoint_m"):
+        for name in ("damping", "step_tol", "max_wrist_pos_m", "max_wrist_rot_deg", "max_keypoint_m"):
             require_positive(name, getattr(self, name))
         for name in (
             "lambda_rot",

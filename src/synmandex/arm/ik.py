@@ -13,10 +13,12 @@ are small (``hand_delta_max``). :func:`solve_ik` then runs damped Gauss-Newton
 2. residual ``r`` (per arm): wrist position, ``sqrt(lambda_rot)`` x wrist rotation log,
    ``sqrt(lambda_kpt / N)`` x keypoint offsets, ``sqrt(lambda_coll)`` x ``relu(margin - d)``
    for arm and hand capsules vs the table and arm capsules vs the object SDF, and the
-   regularisers; its Jacobian by forward differences (every column of every problem in one
-   batched evaluation);
-3. step ``(J^T J + mu I) dx = -J^T r``, accepted where the cost falls (``mu`` shrinks) and
-   refused elsewhere (``mu`` grows); joints are projected onto their limits;
+   regularisers; its Jacobian analytically (``z_k x (p - o_k)`` for points moved by joint k,
+   ``-z_k`` for the rotation rows, exact at zero rotation error; SDF gradients), accumulated
+   as ``J^T J`` and ``J^T r``;
+3. step ``(J^T J + mu (I + diag J^T J)) dx = -J^T r``, accepted where the cost falls (``mu``
+   shrinks) and refused elsewhere (``mu`` grows); joints are projected onto their limits;
+   the loop stops early once every step is below ``step_tol``;
 4. per candidate the valid seed of lowest cost is kept; with two arms every pair of seeds is
    scored and pairs whose arms come closer than ``-max_penetration_m`` (arm capsules plus the
    palm's) are refused (arm-arm enters at this selection, not as a gradient term);
@@ -386,6 +388,23 @@ def _expand(tg: ArmTargets, S: int) -> ArmTargets:
     return dataclasses.replace(tg, **{k: v.repeat_interleave(S, 0) for k, v in f.items()})
 
 
+def _rows(tg: ArmTargets, idx: torch.Tensor) -> ArmTargets:
+    """The rows ``idx`` of an expanded :class:`ArmTargets`."""
+    keys = (
+        "T_world_wrist",
+        "q_hand",
+        "keypoints",
+        "kp_wrist",
+        "kp_jac",
+        "cap_a",
+        "cap_b",
+        "cap_r",
+        "palm_a",
+        "palm_b",
+    )
+    return dataclasses.replace(tg, **{k: getattr(tg, k)[idx] for k in keys})
+
+
 def _solve_arm(
     arm: ArmHand,
     tg: ArmTargets,
@@ -409,21 +428,30 @@ def _solve_arm(
     cost = (ev.residual**2).sum(1)  # (P,)
     mu = torch.full((P,), cfg.damping, dtype=x.dtype, device=x.device)
     eye = torch.eye(n, dtype=x.dtype, device=x.device)
+    active = torch.arange(P, device=x.device)  # problems still moving
+    per_row = scene.T_world_object is not None and scene.T_world_object.ndim == 3
     for _ in range(cfg.iterations):
-        JtJ, g = ev.JtJ, ev.Jtr  # (P, n, n), (P, n)
-        A = JtJ + mu[:, None, None] * (eye + torch.diag_embed(torch.diagonal(JtJ, dim1=1, dim2=2)))
-        step = torch.linalg.solve(A, -g[..., None])[..., 0]  # (P, n)
-        x_new = _project(arm, tgP, cfg, x + step)
-        ev_new = _evaluate(arm, tgP, scene, cfg, x_new)
+        tgA = _rows(tgP, active)
+        sceneA = dataclasses.replace(scene, T_world_object=scene.T_world_object[active]) if per_row else scene  # type: ignore[index]
+        JtJ, g, muA = ev.JtJ[active], ev.Jtr[active], mu[active]  # (A, n, n), (A, n), (A,)
+        Am = JtJ + muA[:, None, None] * (eye + torch.diag_embed(torch.diagonal(JtJ, dim1=1, dim2=2)))
+        step = torch.linalg.solve(Am, -g[..., None])[..., 0]  # (A, n)
+        x_new = _project(arm, tgA, cfg, x[active] + step)
+        ev_new = _evaluate(arm, tgA, sceneA, cfg, x_new)
         cost_new = (ev_new.residual**2).sum(1)
-        better = cost_new < cost
-        x = torch.where(better[:, None], x_new, x)
-        ev = _Eval(*(
-            torch.where(better.reshape(-1, *([1] * (a.ndim - 1))), a, b)
-            for a, b in zip(dataclasses.astuple(ev_new), dataclasses.astuple(ev), strict=True)
-        ))  # fmt: skip
-        cost = torch.where(better, cost_new, cost)
-        mu = torch.where(better, mu * 0.3, mu * 10.0).clamp(1e-9, 1e6)
+        better = cost_new < cost[active]
+        keep = active[better]
+        x[keep] = x_new[better]
+        for f in dataclasses.fields(ev):  # in place (astuple would copy)
+            getattr(ev, f.name)[keep] = getattr(ev_new, f.name)[better]
+        cost[keep] = cost_new[better]
+        mu_new = torch.where(better, muA * 0.3, muA * 10.0).clamp(1e-9, 1e6)
+        mu[active] = mu_new
+        # done: a tiny step at small damping (converged) or the damping at its cap (stalled)
+        done = ((step.abs().amax(1) < cfg.step_tol) & (mu_new <= 1e-2)) | (mu_new >= 1e6)
+        active = active[~done]
+        if active.numel() == 0:
+            break
     return x.reshape(B, S, n), ev
 
 
