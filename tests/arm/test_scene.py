@@ -24,7 +24,9 @@ def test_mujoco_bodies_follow_our_forward_kinematics() -> None:
     for _ in range(3):
         qa = [(torch.rand(1, 6, generator=g, dtype=torch.float64) * 2 - 1) * math.pi for _ in arms]
         qh = [a.hand.sample_q(1, g) for a in arms]
-        scene.reset([q[0].numpy() for q in qa], [q[0].numpy() for q in qh], np.array([0.55, 0, 0.8, 1, 0, 0, 0]))
+        scene.reset(
+            [q[0].numpy() for q in qa], [q[0].numpy() for q in qh], np.array([0.55, 0, 0.8, 1, 0, 0, 0])
+        )
         mujoco.mj_kinematics(m, d)
         for arm, q_arm, q_hand in zip(arms, qa, qh, strict=True):
             fk = arm.forward_kinematics(q_arm, q_hand)
@@ -57,7 +59,7 @@ def test_servos_hold_a_configuration_against_gravity() -> None:
     qh = [a.hand.q_open.numpy() for a in arms]
     scene.reset(qa, qh, np.array([0.55, 0.0, 0.714 + 0.0375, 1, 0, 0, 0]))
     scene.step(250)  # 1 s
-    qa_now, qh_now = scene.joint_state()
+    qa_now, _ = scene.joint_state()
     for a, b in zip(qa, qa_now, strict=True):
         assert np.abs(a - b).max() < 1e-3
     # the box rests on the table top
