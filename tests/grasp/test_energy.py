@@ -5,21 +5,26 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
+from scipy.optimize import minimize
 from scipy.stats import spearmanr
 
 from synmandex.errors import ShapeError
 from synmandex.grasp.energy import (
     contact_distance_energy,
     joint_limit_energy,
+    lowest_directions,
     margin_energy,
     net_wrench_energy,
     penetration_energy,
+    separating_directions,
     soft_fc_margin,
     sphere_directions,
+    worst_directions,
 )
-from synmandex.grasp.wrench import edge_wrenches, q_fc
+from synmandex.grasp.wrench import edge_wrenches, q_fc, q_fc_from_wrenches
 
 D = torch.float64
 DIRS = sphere_directions(2048, dtype=D)
@@ -118,3 +123,74 @@ def test_simple_terms() -> None:
     with pytest.raises(ShapeError):
         joint_limit_energy(q, lo[:2], hi[:2])
     assert math.isfinite(penetration_energy(d).item())
+
+
+def _hull_distance(w: np.ndarray) -> float:
+    """Distance from the origin to conv(w) (an independent QP, SLSQP over simplex weights)."""
+    m = w.shape[0]
+    res = minimize(
+        lambda lam: float(np.sum((lam @ w) ** 2)),
+        np.full(m, 1.0 / m),
+        jac=lambda lam: 2 * w @ (lam @ w),
+        bounds=[(0.0, 1.0)] * m,
+        constraints=[{"type": "eq", "fun": lambda lam: lam.sum() - 1.0}],
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 500},
+    )
+    return float(np.sqrt(max(res.fun, 0.0)))
+
+
+def test_worst_and_separating_directions_against_the_hard_margin(gen: torch.Generator) -> None:
+    # Force closure: the smallest support over the sphere is Q_FC (distance to the nearest facet).
+    # Not force closure: it is minus the distance from the origin to the wrench hull (a QP).
+    u = torch.randn(6, 4, 3, generator=gen, dtype=D)
+    u[3:, :, 2] = u[3:, :, 2].abs() + 0.5  # three one-sided sets (upper hemisphere)
+    p, n = _sphere(u)
+    w = edge_wrenches(p, n, 0.05, 0.5, 8)  # (6, 32, 6)
+    qfc = q_fc_from_wrenches(w)
+    ref = torch.tensor(
+        [float(qfc[b]) if qfc[b] > 0 else -_hull_distance(w[b].numpy()) for b in range(6)], dtype=D
+    )  # the true minimum support over the unit sphere
+    assert (ref < 0).sum() >= 2  # the case mix has failing sets
+
+    def support(d: torch.Tensor) -> torch.Tensor:  # (B, K, 6) -> (B,) best hard support
+        return (d @ w.transpose(1, 2)).max(dim=-1).values.min(dim=-1).values
+
+    fixed = support(sphere_directions(512, dtype=D).expand(6, -1, -1))
+    start = lowest_directions(w, sphere_directions(512, dtype=D), 4)
+    torch.testing.assert_close(support(start), fixed)
+    d = worst_directions(w, start, steps=400, tau=0.005)
+    torch.testing.assert_close(d.norm(dim=-1), torch.ones(6, 4, dtype=D))
+    found = support(d)
+    assert (found >= ref - 1e-9).all()  # no direction beats the true minimum
+    assert (found <= fixed + 1e-9).all()  # descent improves on the fixed set
+    # Gilbert: the failing direction and the hull distance of the failing sets
+    sep, dist = separating_directions(w, iterations=256)
+    s_sep = (sep.unsqueeze(1) @ w.transpose(1, 2)).squeeze(1).max(dim=-1).values  # (B,)
+    out = ref < 0
+    assert (s_sep[out] >= ref[out] - 1e-9).all()
+    assert (s_sep[out] < 0).all()
+    torch.testing.assert_close(dist[out], -ref[out], atol=0.02, rtol=0.0)
+    assert (dist[~out] < 0.01).all()  # origin inside: the nearest point tends to it
+    # masked-out wrenches are ignored: masking all but one contact's edges leaves a failing set
+    mask = torch.zeros(6, 32, dtype=torch.bool)
+    mask[:, :8] = True
+    _, d1 = separating_directions(w, mask)
+    assert (d1 > 0.05).all()
+    _, d0 = separating_directions(w, torch.zeros(6, 32, dtype=torch.bool))
+    assert (d0 == 0).all()
+
+
+def test_worst_directions_lower_the_soft_margin_and_check_shapes(gen: torch.Generator) -> None:
+    u = torch.randn(4, 5, 3, generator=gen, dtype=D)
+    p, n = _sphere(u)
+    w = edge_wrenches(p, n, 0.05, 0.5, 4)
+    dirs = sphere_directions(64, dtype=D)
+    worst = worst_directions(w, lowest_directions(w, dirs, 8), steps=50)
+    q0 = soft_fc_margin(w, dirs, tau_w=0.01, tau_d=0.01)
+    q1 = soft_fc_margin(w, dirs, tau_w=0.01, tau_d=0.01, extra_directions=worst)
+    assert (q1 < q0).all()  # the worst directions pull the soft minimum down towards the hard one
+    with pytest.raises(ShapeError, match="extra_directions"):
+        soft_fc_margin(w, dirs, extra_directions=worst[:2])
+    with pytest.raises(ShapeError, match="start"):
+        worst_directions(w, worst[:, :, :3])

@@ -11,7 +11,7 @@ import torch
 from synmandex.geometry import make_transform
 from synmandex.grasp.config import GraspConfig, OptimizerConfig
 from synmandex.grasp.evaluate import evaluate_grasps
-from synmandex.grasp.objective import capsule_axis_points, evaluate_energy, region_contacts
+from synmandex.grasp.objective import capsule_axis_points, evaluate_energy, region_contacts, sdf_first_order
 from synmandex.grasp.optimize import optimize
 from synmandex.grasp.problem import build_grasp_problem
 from synmandex.grasp.records import load_grasps, save_grasps
@@ -43,6 +43,23 @@ def test_region_contacts_match_brute_force(apple, xhand) -> None:  # type: ignor
             x = caps.a[b, ids, None] + t[:, None] * (caps.b[b, ids] - caps.a[b, ids])[:, None]  # (n, 9, 3)
             gap = apple.sdf.query(x.reshape(-1, 3)).sdf - caps.radius[ids].repeat_interleave(9)
             assert rc.sdf[b, i].item() == pytest.approx(gap.min().item(), abs=1e-12)
+
+
+def test_first_order_sdf_matches_full_query(apple) -> None:  # type: ignore[no-untyped-def]
+    gen = torch.Generator().manual_seed(3)
+    x = (torch.rand(2, 50, 3, generator=gen, dtype=torch.float64) - 0.5) * 0.12
+    x.requires_grad_(True)
+    full = apple.sdf.query(x)
+    fast = sdf_first_order(apple.sdf, x)
+    assert torch.equal(full.sdf, fast.sdf)
+    assert torch.equal(full.grad, fast.grad)
+    assert not fast.grad.requires_grad  # the normal is a constant in the fast path
+    w = torch.randn(2, 50, generator=gen, dtype=torch.float64)
+    (g_full,) = torch.autograd.grad((w * full.sdf).sum(), x)
+    (g_fast,) = torch.autograd.grad((w * fast.sdf).sum(), x)
+    torch.testing.assert_close(g_fast, g_full, rtol=1e-12, atol=1e-12)
+    xs = x.detach()[:1, :4].clone().requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda p: sdf_first_order(apple.sdf, p).sdf, (xs,))
 
 
 def test_energy_terms_and_gradient(apple, xhand) -> None:  # type: ignore[no-untyped-def]

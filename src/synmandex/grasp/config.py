@@ -19,8 +19,16 @@ class EnergyConfig(Config):
     hand-into-object and object-into-hand overlap alike), object surface points inside the
     hand (``w_obj_in_hand``, off by default as the capsule term covers it), self
     collision (``w_self``) and hand-hand (``w_hand_hand``) below ``collision_margin_m``, and
-    the table plane (``w_table``). ``w_collision`` scales them all. ``w_contact`` pulls the
-    active contact regions onto the surface; ``w_limits`` penalises joint-limit excursions
+    the table plane (``w_table``). ``w_collision`` scales them all. The force-closure
+    surrogate (:func:`~synmandex.grasp.energy.soft_fc_margin`) soft-maxes over wrenches at
+    temperature ``fc_tau_wrench``, soft-mins over directions at ``fc_tau``, and discounts a
+    region by ``fc_weight_scale * log(weight)`` with its in-contact weight
+    ``sigmoid((fc_contact_soft_m - gap) / (0.4 fc_contact_soft_m))``.
+    ``fc_worst_directions`` per-candidate worst wrench directions are tracked by descent on the
+    sphere (``fc_worst_steps`` steps per iteration at temperature ``fc_worst_tau``, re-seeded
+    from the fixed set every ``fc_worst_reseed`` iterations) and join the surrogate's fixed
+    ``fc_directions``. ``w_contact`` pulls the active contact regions onto the surface;
+    ``w_limits`` penalises joint-limit excursions
     (the optimiser also projects onto the limits, so they hold at the end).
     """
 
@@ -39,15 +47,27 @@ class EnergyConfig(Config):
     capsule_samples: int = 7
     fc_contact_soft_m: float = 0.005
     fc_active_only: bool = False
-    fc_directions: int = 512
+    fc_directions: int = 128
     fc_tau: float = 0.03
+    fc_tau_wrench: float = 0.03
+    fc_weight_scale: float = 0.03
+    fc_worst_directions: int = 8
+    fc_worst_steps: int = 3
+    fc_worst_tau: float = 0.005
+    fc_worst_reseed: int = 25
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             if f.name.startswith("w_"):
                 require_non_negative(f.name, getattr(self, f.name))
         require_non_negative("collision_margin_m", self.collision_margin_m)
-        require_positive("fc_tau", self.fc_tau)
+        if self.fc_worst_directions == 1:
+            raise ConfigError("fc_worst_directions must be 0 (off) or >= 2, got 1")
+        for name in ("fc_worst_directions", "fc_worst_steps", "fc_worst_reseed"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be >= 0, got {name}={getattr(self, name)}")
+        for name in ("fc_tau", "fc_tau_wrench", "fc_weight_scale", "fc_contact_soft_m", "fc_worst_tau"):
+            require_positive(name, getattr(self, name))
         if self.capsule_samples < 2:
             raise ConfigError(f"capsule_samples must be >= 2, got capsule_samples={self.capsule_samples}")
         if self.fc_directions < 12:

@@ -34,11 +34,14 @@ from synmandex.errors import ShapeError
 __all__ = [
     "contact_distance_energy",
     "joint_limit_energy",
+    "lowest_directions",
     "margin_energy",
     "net_wrench_energy",
     "penetration_energy",
+    "separating_directions",
     "soft_fc_margin",
     "sphere_directions",
+    "worst_directions",
 ]
 
 
@@ -72,6 +75,8 @@ def soft_fc_margin(
     tau_w: float = 0.02,
     tau_d: float = 0.02,
     weights: torch.Tensor | None = None,
+    extra_directions: torch.Tensor | None = None,
+    weight_scale: float | None = None,
 ) -> torch.Tensor:
     """Smooth force-closure margin ``Q_soft`` (see the module docstring).
 
@@ -82,8 +87,17 @@ def soft_fc_margin(
         tau_w: temperature of the soft max over wrenches.
         tau_d: temperature of the soft min over directions.
         weights: optional (B, M) soft membership in (0, 1] of each wrench (e.g. how close its
-            contact is to the surface): ``h_soft(d) = tau_w log sum_j weight_j exp(d.w_j / tau_w)``,
-            so a wrench with a small weight barely counts, and its gradient says "touch here".
+            contact is to the surface):
+            ``h_soft(d) = tau_w log sum_j exp((d.w_j + s log weight_j) / tau_w)``, i.e. about
+            ``max_j (d.w_j + s log weight_j)``: a wrench with a small weight barely counts, and
+            its gradient says "touch here".
+        extra_directions: optional (B, K, 6) unit directions per candidate (e.g. its worst
+            directions from :func:`worst_directions`), added to the shared set. A fixed set
+            of a few hundred directions is far too sparse in 6-D to catch the narrow
+            directions along which a grasp fails; the per-candidate worst ones are.
+        weight_scale: ``s`` above, metres of support per unit log-weight (default ``tau_w``).
+            Separate from ``tau_w`` so that a sharp soft max (small ``tau_w``, little bias from
+            the number of wrenches) still discounts far regions strongly.
 
     Returns:
         (B,) soft margin; > 0 suggests force closure, larger is better.
@@ -92,22 +106,148 @@ def soft_fc_margin(
         raise ShapeError(f"wrenches must have shape (B, M, 6), got {tuple(wrenches.shape)}")
     if directions.ndim != 2 or directions.shape[-1] != 6:
         raise ShapeError(f"directions must have shape (Dir, 6), got {tuple(directions.shape)}")
-    proj = wrenches @ directions.T  # (B, M, Dir)
-    if mask is not None:
-        if mask.shape != wrenches.shape[:2]:
-            raise ShapeError(f"mask must have shape {tuple(wrenches.shape[:2])}, got {tuple(mask.shape)}")
-        proj = proj.masked_fill(~mask.unsqueeze(-1), -1e4)
-    logits = proj / tau_w
+    B, M, _ = wrenches.shape
+    n_dir = directions.shape[0]
+    # logits_dj = d.w_j / tau_w + log weight_j (masked wrenches get a huge negative bias), formed
+    # by one fused batched matmul-add: this is the stage's hottest kernel.
+    bias = wrenches.new_zeros(B, M)
     if weights is not None:
         if weights.shape != wrenches.shape[:2]:
             raise ShapeError(
                 f"weights must have shape {tuple(wrenches.shape[:2])}, got {tuple(weights.shape)}"
             )
-        logits = logits + torch.log(weights.clamp(min=1e-12)).unsqueeze(-1)
-    h = tau_w * torch.logsumexp(logits, dim=1)  # (B, Dir) soft support function
-    n_dir = directions.shape[0]
+        bias = torch.log(weights.clamp(min=1e-12)) * (
+            (tau_w if weight_scale is None else weight_scale) / tau_w
+        )
+    if mask is not None:
+        if mask.shape != wrenches.shape[:2]:
+            raise ShapeError(f"mask must have shape {tuple(wrenches.shape[:2])}, got {tuple(mask.shape)}")
+        bias = bias.masked_fill(~mask, -1e4 / tau_w)
+    # (B, Dir, M): the soft max then reduces over the contiguous last axis.
+    logits = torch.baddbmm(
+        bias.unsqueeze(1), (directions / tau_w).expand(B, -1, -1), wrenches.transpose(1, 2)
+    )
+    h = tau_w * torch.logsumexp(logits, dim=-1)  # (B, Dir) soft support function
+    if extra_directions is not None:
+        if extra_directions.ndim != 3 or extra_directions.shape[0] != B or extra_directions.shape[-1] != 6:
+            raise ShapeError(
+                f"extra_directions must have shape ({B}, K, 6), got {tuple(extra_directions.shape)}"
+            )
+        lx = torch.baddbmm(bias.unsqueeze(1), extra_directions / tau_w, wrenches.transpose(1, 2))  # (B, K, M)
+        h = torch.cat([h, tau_w * torch.logsumexp(lx, dim=-1)], dim=1)  # (B, Dir + K)
+        n_dir = h.shape[1]
     q: torch.Tensor = -tau_d * (torch.logsumexp(-h / tau_d, dim=-1) - math.log(n_dir))  # (B,)
     return q
+
+
+@torch.no_grad()
+def worst_directions(
+    wrenches: torch.Tensor,
+    start: torch.Tensor,
+    weights: torch.Tensor | None = None,
+    steps: int = 5,
+    tau: float = 0.01,
+    weight_scale: float | None = None,
+    step_size: float = 0.1,
+) -> torch.Tensor:
+    """Per-candidate directions of smallest soft support: descent on the unit sphere.
+
+    Minimises ``h(d) = tau log sum_j exp((d.w_j + s log weight_j) / tau)`` over unit ``d`` from each start
+    by Riemannian gradient steps (the gradient ``sum_j softmax_j w_j``, projected onto the
+    tangent space, then renormalised). The minimum of the (hard) support function over the
+    sphere is the L1 Ferrari-Canny margin's support form, so these are the directions along
+    which a grasp is weakest, or fails. Not differentiated.
+
+    Args:
+        wrenches: (B, M, 6) unit edge wrenches.
+        start: (B, K, 6) unit start directions (e.g. the previous call's result).
+        weights: optional (B, M) soft membership of each wrench (as in :func:`soft_fc_margin`).
+        steps: descent steps.
+        tau: temperature of the soft support.
+        weight_scale: ``s``, as in :func:`soft_fc_margin` (default ``tau``).
+        step_size: step length in radians per unit gradient.
+
+    Returns:
+        (B, K, 6) unit directions.
+    """
+    if start.ndim != 3 or start.shape[0] != wrenches.shape[0] or start.shape[-1] != 6:
+        raise ShapeError(f"start must have shape ({wrenches.shape[0]}, K, 6), got {tuple(start.shape)}")
+    w = wrenches.detach()
+    s = tau if weight_scale is None else weight_scale
+    bias = (
+        torch.log(weights.detach().clamp(min=1e-12)).unsqueeze(1) * (s / tau)
+        if weights is not None
+        else w.new_zeros(w.shape[0], 1, w.shape[1])
+    )  # (B, 1, M)
+    d = start / start.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+    for _ in range(steps):
+        p = torch.softmax(torch.baddbmm(bias, d / tau, w.transpose(1, 2)), dim=-1)  # (B, K, M)
+        g = p @ w  # (B, K, 6) gradient of h
+        g = g - (g * d).sum(-1, keepdim=True) * d  # tangent part
+        d = d - step_size * g
+        d = d / d.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+    out: torch.Tensor = d
+    return out
+
+
+@torch.no_grad()
+def separating_directions(
+    wrenches: torch.Tensor, mask: torch.Tensor | None = None, iterations: int = 64
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Direction along which each wrench set fails force closure, by Gilbert's algorithm.
+
+    Finds the point ``x`` of ``conv(w_j)`` nearest the origin (Gilbert's distance algorithm: move
+    ``x`` towards the hull's support point in ``-x``, with an exact line search on the segment).
+    When the origin lies outside the hull (no force closure), ``d = -x / |x|`` is the direction
+    of least support, ``max_j d.w_j = -|x|``: the exact worst direction of the L1 margin, which
+    no fixed direction set resolves reliably in 6-D. When the origin is inside (``|x| -> 0``)
+    the returned distance is ~0 and the direction is arbitrary.
+
+    Args:
+        wrenches: (B, M, 6).
+        mask: optional (B, M) bool of the wrenches that count (e.g. regions in contact).
+        iterations: Gilbert steps (the distance converges to ~1e-3 of the hull's scale in a few
+            dozen).
+
+    Returns:
+        ``(d, dist)``: (B, 6) unit directions and (B,) distances ``|x|`` (0 for a set with no
+        wrench).
+    """
+    w = wrenches.detach()
+    B, M, _ = w.shape
+    m = torch.ones(B, M, dtype=torch.bool, device=w.device) if mask is None else mask
+    cnt = m.sum(1, keepdim=True)  # (B, 1)
+    x = (w * m.unsqueeze(-1)).sum(1) / cnt.clamp(min=1)  # (B, 6) the centroid, inside the hull
+    inf = torch.finfo(w.dtype).max
+    for _ in range(iterations):
+        proj = (w @ x.unsqueeze(-1)).squeeze(-1).masked_fill(~m, inf)  # (B, M)
+        s = torch.gather(w, 1, proj.argmin(1)[:, None, None].expand(-1, 1, 6)).squeeze(1)  # (B, 6)
+        dx = s - x
+        t = (-(x * dx).sum(-1) / (dx * dx).sum(-1).clamp(min=1e-30)).clamp(0.0, 1.0)  # (B,)
+        x = x + t.unsqueeze(-1) * dx
+    dist = x.norm(dim=-1) * (cnt.squeeze(1) > 0)
+    d = -x / x.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+    return d, dist
+
+
+def lowest_directions(
+    wrenches: torch.Tensor,
+    directions: torch.Tensor,
+    k: int,
+    weights: torch.Tensor | None = None,
+    weight_scale: float = 0.03,
+) -> torch.Tensor:
+    """The ``k`` directions of ``directions`` (Dir, 6) of smallest support per candidate: (B, k, 6).
+
+    Support ``max_j (d.w_j + weight_scale log weight_j)``, the hard form of :func:`soft_fc_margin`'s.
+    """
+    with torch.no_grad():
+        proj = wrenches.detach() @ directions.T  # (B, M, Dir)
+        if weights is not None:
+            proj = proj + weight_scale * torch.log(weights.detach().clamp(min=1e-12)).unsqueeze(-1)
+        h = proj.max(dim=1).values  # (B, Dir)
+        idx = h.topk(min(k, directions.shape[0]), dim=1, largest=False).indices  # (B, k)
+        return directions[idx]
 
 
 def net_wrench_energy(p_com: torch.Tensor, n_in: torch.Tensor, characteristic_length: float) -> torch.Tensor:

@@ -31,6 +31,7 @@ from synmandex.grasp.problem import GraspProblem, HandRegions
 from synmandex.grasp.state import GraspState
 from synmandex.grasp.wrench import edge_wrenches
 from synmandex.hands.model import HandFK, HandModel
+from synmandex.objects.sdf import SDFGrid, SDFQuery
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,6 +65,40 @@ class RegionContacts:
     normals_out: torch.Tensor  # (B, R, 3) object outward normal there
 
 
+class _FirstOrderSDF(torch.autograd.Function):
+    """SDF value differentiable to first order only; the gradient output is a constant."""
+
+    @staticmethod
+    def forward(
+        ctx: torch.autograd.function.FunctionCtx, points: torch.Tensor, grid: SDFGrid
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        with torch.no_grad():
+            q = grid.query(points)
+        ctx.save_for_backward(q.grad)
+        ctx.mark_non_differentiable(q.grad)
+        return q.sdf, q.grad
+
+    @staticmethod
+    def backward(
+        ctx: torch.autograd.function.FunctionCtx, g_sdf: torch.Tensor, _g_grad: torch.Tensor
+    ) -> tuple[torch.Tensor, None]:
+        (grad,) = ctx.saved_tensors  # type: ignore[attr-defined]
+        return g_sdf.unsqueeze(-1) * grad, None
+
+
+def sdf_first_order(grid: SDFGrid, points: torch.Tensor) -> SDFQuery:
+    """SDF and gradient at ``points`` (..., 3), with ``d sdf / d points = grad`` and no second order.
+
+    The value's gradient with respect to the points is the (analytic) SDF gradient, exactly
+    as in :meth:`SDFGrid.query`; the returned ``grad`` is treated as a constant, so backward
+    costs one multiply per point instead of differentiating the trilinear blend twice. Use it
+    where only the values feed the energy (penetration over all capsule-axis samples), and the
+    full :meth:`SDFGrid.query` where normals must carry curvature (the few contact points).
+    """
+    s, g = _FirstOrderSDF.apply(points, grid)  # type: ignore[no-untyped-call]
+    return SDFQuery(s, g)
+
+
 def region_contacts(
     regions: HandRegions,
     axis_sdf: torch.Tensor,
@@ -71,6 +106,7 @@ def region_contacts(
     axis_points: torch.Tensor,
     axis_r: torch.Tensor,
     samples: int,
+    requery: SDFGrid | None = None,
 ) -> RegionContacts:
     """Contact of every region's link with the object, from its capsules' axis samples.
 
@@ -85,6 +121,10 @@ def region_contacts(
         axis_points: (B, C*S, 3) the axis samples.
         axis_r: (C*S,) capsule radius per sample.
         samples: S, samples per capsule.
+        requery: when given, the SDF and normal at each region's chosen sample are queried
+            again from this grid with full (second-order) differentiability, so the contact
+            normals follow the surface's curvature in the force-closure gradient while the
+            dense samples use cheap first-order values.
     """
     B = axis_sdf.shape[0]
     caps = regions.capsule_table  # (R, Cmax), -1 padded
@@ -94,12 +134,17 @@ def region_contacts(
     gap = axis_sdf - axis_r  # (B, C*S) capsule surface to object
     g = torch.where(valid, gap[:, idx], torch.full_like(gap[:, idx], float("inf")))  # (B, R, Cmax*S)
     best = torch.gather(idx.expand(B, -1, -1), 2, g.argmin(dim=-1, keepdim=True)).squeeze(-1)  # (B, R)
-    d = torch.gather(gap, 1, best)  # (B, R)
     x = torch.gather(axis_points, 1, best.unsqueeze(-1).expand(-1, -1, 3))  # (B, R, 3)
-    grad = torch.gather(axis_grad, 1, best.unsqueeze(-1).expand(-1, -1, 3))
-    n_out = grad / grad.norm(dim=-1, keepdim=True).clamp(min=1e-9)
-    s = torch.gather(axis_sdf, 1, best)
     r = axis_r[best]
+    if requery is not None:
+        q = requery.query(x)
+        s, grad = q.sdf, q.grad
+        d = s - r
+    else:
+        d = torch.gather(gap, 1, best)  # (B, R)
+        grad = torch.gather(axis_grad, 1, best.unsqueeze(-1).expand(-1, -1, 3))
+        s = torch.gather(axis_sdf, 1, best)
+    n_out = grad / grad.norm(dim=-1, keepdim=True).clamp(min=1e-9)
     return RegionContacts(x - r.unsqueeze(-1) * n_out, d, x - s.unsqueeze(-1) * n_out, n_out)
 
 
@@ -133,15 +178,46 @@ def _opt_fks(problem: GraspProblem, state: GraspState) -> list[HandFK]:
     ]
 
 
-def evaluate_energy(problem: GraspProblem, state: GraspState, init: GraspState) -> EnergyTerms:
+@dataclasses.dataclass(frozen=True)
+class WrenchProbe:
+    """The force-closure surrogate's inputs of a batch, detached: for the worst-direction search.
+
+    Attributes:
+        wrenches: (B, M, 6) unit edge wrenches of every region of every hand.
+        weights: (B, M) their soft in-contact weights.
+    """
+
+    wrenches: torch.Tensor
+    weights: torch.Tensor
+
+
+def evaluate_energy(
+    problem: GraspProblem,
+    state: GraspState,
+    init: GraspState,
+    worst_directions: torch.Tensor | None = None,
+) -> EnergyTerms:
     """All energy terms of a batch (differentiable w.r.t. ``state``).
 
     Args:
         problem: from :func:`~synmandex.grasp.problem.build_grasp_problem`.
         state: current variables.
         init: the initial (seed) variables for the regulariser ``|q - q_init|^2``.
+        worst_directions: optional (B, K, 6) per-candidate wrench-space directions added to
+            the surrogate's fixed set (see :func:`~synmandex.grasp.energy.worst_directions`).
     """
+    return evaluate_energy_and_wrenches(problem, state, init, worst_directions)[0]
+
+
+def evaluate_energy_and_wrenches(
+    problem: GraspProblem,
+    state: GraspState,
+    init: GraspState,
+    worst_directions: torch.Tensor | None = None,
+) -> tuple[EnergyTerms, WrenchProbe]:
+    """:func:`evaluate_energy` plus the detached wrenches it used (for the direction search)."""
     w = problem.config.energy
+    soft_m = w.fc_contact_soft_m
     B = state.batch_size
     zero = torch.zeros(B, dtype=problem.dtype, device=problem.device)
     fks = _opt_fks(problem, state)
@@ -157,7 +233,7 @@ def evaluate_energy(problem: GraspProblem, state: GraspState, init: GraspState) 
     obj_pts = problem.opt_object_points.expand(B, -1, -1)  # (B, P, 3)
     for h, (hand, hs, fk) in enumerate(zip(problem.opt_hands, state.hands, fks, strict=True)):
         axis_pts, axis_r = capsule_axis_points(hand, fk, w.capsule_samples)  # (B, C*S, 3), (C*S,)
-        aq = problem.sdf.query(axis_pts)
+        aq = sdf_first_order(problem.sdf, axis_pts)
         overlap = aq.sdf - axis_r - w.collision_margin_m  # (B, C*S)
         pen = pen + penetration_energy(overlap)  # capsule-object overlap, both directions
         if w.w_obj_in_hand > 0:
@@ -166,14 +242,16 @@ def evaluate_energy(problem: GraspProblem, state: GraspState, init: GraspState) 
         if problem.table is not None:
             n = torch.tensor(problem.table.normal, dtype=problem.dtype, device=problem.device)
             table_e = table_e + margin_energy(hand.plane_distance(fk, n, problem.table.offset))
-        rc = region_contacts(problem.regions[h], aq.sdf, aq.grad, axis_pts, axis_r, w.capsule_samples)
+        rc = region_contacts(
+            problem.regions[h], aq.sdf, aq.grad, axis_pts, axis_r, w.capsule_samples, requery=problem.sdf
+        )
         act = hs.active_regions  # (B, R)
         contact = contact + contact_distance_energy(rc.sdf, act)
         p_list.append(rc.surface_points - problem.com)
         n_list.append(-rc.normals_out)
         m_list.append(act if w.fc_active_only else torch.ones_like(act))
         # Soft "in contact" weight: ~1 at the surface, ~0 a centimetre away.
-        wt_list.append(torch.sigmoid((w.fc_contact_soft_m - rc.sdf) / (0.4 * w.fc_contact_soft_m)))
+        wt_list.append(torch.sigmoid((soft_m - rc.sdf) / (0.4 * soft_m)))
         ini = init.hands[h]
         reg_w = reg_w + ((hs.t_object_wrist - ini.t_object_wrist) ** 2).sum(-1)
         reg_w = reg_w + 0.01 * ((hs.rot6d_object_wrist - ini.rot6d_object_wrist) ** 2).sum(-1)
@@ -189,9 +267,18 @@ def evaluate_energy(problem: GraspProblem, state: GraspState, init: GraspState) 
     n_in = torch.cat(n_list, dim=1)
     mask = torch.cat(m_list, dim=1)  # (B, R_all)
     wr = edge_wrenches(p, n_in, problem.radius, problem.config.gates.mu, 4)  # (B, R_all * 4, 6)
-    wmask = mask.repeat_interleave(4, dim=1)
+    wmask = mask.repeat_interleave(4, dim=1) if w.fc_active_only else None
     wts = torch.cat(wt_list, dim=1).repeat_interleave(4, dim=1)  # (B, R_all * 4)
-    fc = -soft_fc_margin(wr, problem.fc_directions, wmask, tau_w=w.fc_tau, tau_d=w.fc_tau, weights=wts)
+    fc = -soft_fc_margin(
+        wr,
+        problem.fc_directions,
+        wmask,
+        tau_w=w.fc_tau_wrench,
+        tau_d=w.fc_tau,
+        weights=wts,
+        extra_directions=worst_directions,
+        weight_scale=w.fc_weight_scale,
+    )
     coll = (
         w.w_pen * pen
         + w.w_obj_in_hand * obj_in
@@ -207,4 +294,6 @@ def evaluate_energy(problem: GraspProblem, state: GraspState, init: GraspState) 
         + w.w_reg_joints * reg_j
         + w.w_limits * limits
     )
-    return EnergyTerms(pen, obj_in, self_c, hh, table_e, fc, contact, reg_w, reg_j, limits, total)
+    terms = EnergyTerms(pen, obj_in, self_c, hh, table_e, fc, contact, reg_w, reg_j, limits, total)
+    probe_w = wts if wmask is None else wts * wmask
+    return terms, WrenchProbe(wr.detach(), probe_w.detach())

@@ -9,7 +9,8 @@ from collections.abc import Callable
 
 import torch
 
-from synmandex.grasp.objective import EnergyTerms, evaluate_energy
+from synmandex.grasp.energy import lowest_directions, separating_directions, worst_directions
+from synmandex.grasp.objective import EnergyTerms, evaluate_energy, evaluate_energy_and_wrenches
 from synmandex.grasp.problem import GraspProblem
 from synmandex.grasp.state import GraspState, HandState
 
@@ -23,6 +24,42 @@ class OptimizeResult:
     energy: EnergyTerms
     history: tuple[float, ...]  # mean total energy every 10 iterations
     seconds: float
+
+
+def _track_worst(
+    problem: GraspProblem,
+    wrenches: torch.Tensor,
+    weights: torch.Tensor,
+    worst: torch.Tensor | None,
+    it: int,
+) -> torch.Tensor | None:
+    """Update each candidate's worst wrench directions (none when the feature is off).
+
+    ``K - 1`` directions are started, and every ``fc_worst_reseed`` iterations refreshed, from
+    the lowest-support directions of the fixed set (the tracked ones are kept when they are
+    still lower); in between, a few descent steps per iteration follow the moving wrenches. The
+    K-th is recomputed every iteration: the separating direction (Gilbert) of the wrenches of
+    the regions in contact.
+    """
+    ec = problem.config.energy
+    k = ec.fc_worst_directions
+    if k == 0:
+        return None
+    if worst is None or (ec.fc_worst_reseed > 0 and it % ec.fc_worst_reseed == 0):
+        fresh = lowest_directions(wrenches, problem.fc_directions, k - 1, weights, ec.fc_weight_scale)
+        if worst is not None:
+            both = torch.cat([worst[:, :-1], fresh], dim=1)  # (B, 2K - 2, 6)
+            bias = ec.fc_weight_scale * torch.log(weights.clamp(min=1e-12)).unsqueeze(1)
+            h = (both @ wrenches.transpose(1, 2) + bias).max(dim=-1).values  # (B, 2K - 2)
+            idx = h.topk(k - 1, dim=1, largest=False).indices
+            fresh = torch.gather(both, 1, idx.unsqueeze(-1).expand(-1, -1, 6))
+        tracked, steps = fresh, ec.fc_worst_steps * 4
+    else:
+        tracked, steps = worst[:, :-1], ec.fc_worst_steps
+    tracked = worst_directions(wrenches, tracked, weights, steps, ec.fc_worst_tau, ec.fc_weight_scale)
+    # plus the exact failing direction of the regions in contact (weight > 1/2), when they fail
+    sep, _ = separating_directions(wrenches, weights > 0.5)
+    return torch.cat([tracked, sep.unsqueeze(1)], dim=1)
 
 
 def optimize(
@@ -76,24 +113,26 @@ def optimize(
 
     history: list[float] = []
     n_it = oc.iterations
+    worst: torch.Tensor | None = None  # (B, K, 6) per-candidate worst wrench directions
     for it in range(n_it):
         frac = 0.5 * (1 + math.cos(math.pi * it / max(n_it, 1)))
         for g, lr0 in zip(opt.param_groups, base_lrs, strict=True):
             g["lr"] = lr0 * (oc.final_lr_frac + (1 - oc.final_lr_frac) * frac)
-        terms = evaluate_energy(problem, current(), init)
+        terms, probe = evaluate_energy_and_wrenches(problem, current(), init, worst)
         opt.zero_grad(set_to_none=True)
         terms.total.sum().backward()  # type: ignore[no-untyped-call]
         opt.step()
         with torch.no_grad():
             for (_, _, q), (lo, hi) in zip(leaves, bounds, strict=True):
                 q.copy_(torch.maximum(torch.minimum(q, hi), lo))
+            worst = _track_worst(problem, probe.wrenches, probe.weights, worst, it)
         if it % 10 == 0:
             history.append(float(terms.total.detach().mean()))
             if progress is not None:
                 progress(it, n_it)
     with torch.no_grad():
         final_state = current().detach()
-        final = evaluate_energy(problem, final_state, init)
+        final = evaluate_energy(problem, final_state, init, worst)
     if progress is not None:
         progress(n_it, n_it)
     return OptimizeResult(final_state, init, final, tuple(history), time.perf_counter() - t0)
