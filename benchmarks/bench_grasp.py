@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 
 import numpy as np
@@ -31,7 +32,10 @@ def main() -> None:
     ap.add_argument("--objects", default=DEFAULT_OBJECTS)
     ap.add_argument("--bimanual", action="store_true")
     ap.add_argument("--iterations", type=int, default=None)
+    ap.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: torch's)")
     args = ap.parse_args()
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     cfg = GraspConfig()
     if args.iterations is not None:
         cfg = dataclasses.replace(
@@ -50,6 +54,7 @@ def main() -> None:
         s["seconds"] = round(seconds, 2)
         s["valid_per_second"] = round(float(ev.valid.sum()) / seconds, 3)
         per_object[name] = {k: round(v, 4) if isinstance(v, float) else v for k, v in s.items()}
+        print(f"bench_grasp: {name}: {per_object[name]}", file=sys.stderr, flush=True)
     keys = ["valid_rate", "fc_rate", "contact_rate", "pen_rate", "g1_mean", "pen_median_mm", "seconds"]
     mean = {k: round(float(np.mean([o[k] for o in per_object.values()])), 4) for k in keys}
     emit(
@@ -58,6 +63,7 @@ def main() -> None:
             "hands": [h.name for h in hands],
             "seeds": args.seeds,
             "iterations": cfg.optimizer.iterations,
+            "threads": torch.get_num_threads(),
             "mean_over_objects": mean,
             "per_object": per_object,
         },

@@ -50,7 +50,7 @@ class EnergyConfig(Config):
     fc_directions: int = 128
     fc_tau: float = 0.03
     fc_tau_wrench: float = 0.03
-    fc_weight_scale: float = 0.03
+    fc_weight_scale: float = 0.1
     fc_worst_directions: int = 8
     fc_worst_steps: int = 3
     fc_worst_tau: float = 0.005

@@ -57,8 +57,10 @@ def _track_worst(
     else:
         tracked, steps = worst[:, :-1], ec.fc_worst_steps
     tracked = worst_directions(wrenches, tracked, weights, steps, ec.fc_worst_tau, ec.fc_weight_scale)
-    # plus the exact failing direction of the regions in contact (weight > 1/2), when they fail
-    sep, _ = separating_directions(wrenches, weights > 0.5)
+    # plus the exact failing direction of the regions in contact by the gate's tolerance
+    soft, tol = ec.fc_contact_soft_m, problem.config.gates.contact_tol_m
+    w_tol = 1.0 / (1.0 + math.exp(-(soft - tol) / (0.4 * soft)))  # the weight of a gap of `tol`
+    sep, _ = separating_directions(wrenches, weights >= w_tol)
     return torch.cat([tracked, sep.unsqueeze(1)], dim=1)
 
 
