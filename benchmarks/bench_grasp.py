@@ -45,17 +45,28 @@ def main() -> None:
     per_object = {}
     for name in args.objects.split(","):
         obj = prepare(name)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         problem = build_grasp_problem(hands, obj, cfg)
         result = optimize(problem, random_init(problem, args.seeds, torch.Generator().manual_seed(0)))
         ev = evaluate_grasps(problem, result.state)
         seconds = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         s = ev.summary()
         s["seconds"] = round(seconds, 2)
+        s["cpu_seconds"] = round(cpu, 2)  # process CPU time: the better guide on a loaded machine
         s["valid_per_second"] = round(float(ev.valid.sum()) / seconds, 3)
         per_object[name] = {k: round(v, 4) if isinstance(v, float) else v for k, v in s.items()}
         print(f"bench_grasp: {name}: {per_object[name]}", file=sys.stderr, flush=True)
-    keys = ["valid_rate", "fc_rate", "contact_rate", "pen_rate", "g1_mean", "pen_median_mm", "seconds"]
+    keys = [
+        "valid_rate",
+        "fc_rate",
+        "contact_rate",
+        "pen_rate",
+        "g1_mean",
+        "pen_median_mm",
+        "seconds",
+        "cpu_seconds",
+    ]
     mean = {k: round(float(np.mean([o[k] for o in per_object.values()])), 4) for k in keys}
     emit(
         "grasp",
