@@ -15,6 +15,7 @@ from synmandex.errors import ShapeError
 from synmandex.grasp.energy import (
     contact_distance_energy,
     joint_limit_energy,
+    logsumexp_last,
     lowest_directions,
     margin_energy,
     net_wrench_energy,
@@ -194,3 +195,13 @@ def test_worst_directions_lower_the_soft_margin_and_check_shapes(gen: torch.Gene
         soft_fc_margin(w, dirs, extra_directions=worst[:2])
     with pytest.raises(ShapeError, match="start"):
         worst_directions(w, worst[:, :, :3])
+
+
+def test_logsumexp_last_matches_torch_and_gradcheck(gen: torch.Generator) -> None:
+    x = torch.randn(3, 5, 7, generator=gen, dtype=D) * 20
+    x[..., ::3] -= 200  # terms far below the largest: clamped, still equal to torch's result
+    torch.testing.assert_close(logsumexp_last(x), torch.logsumexp(x, dim=-1), rtol=1e-12, atol=1e-12)
+    xs = x[:1, :2].clone().requires_grad_(True)
+    assert torch.autograd.gradcheck(logsumexp_last, (xs,))
+    (g,) = torch.autograd.grad(logsumexp_last(xs).sum(), xs)
+    torch.testing.assert_close(g, torch.softmax(xs.detach(), dim=-1))

@@ -26,7 +26,9 @@ class EnergyConfig(Config):
     ``sigmoid((fc_contact_soft_m - gap) / (0.4 fc_contact_soft_m))``.
     ``fc_worst_directions`` per-candidate worst wrench directions are tracked by descent on the
     sphere (``fc_worst_steps`` steps per iteration at temperature ``fc_worst_tau``, re-seeded
-    from the fixed set every ``fc_worst_reseed`` iterations) and join the surrogate's fixed
+    from the fixed set every ``fc_worst_reseed`` iterations; one of them is the exact separating
+    direction of the regions in contact, every ``fc_separating_every`` iterations) and join the
+    surrogate's fixed
     ``fc_directions``. ``w_contact`` pulls the active contact regions onto the surface;
     ``w_limits`` penalises joint-limit excursions
     (the optimiser also projects onto the limits, so they hold at the end).
@@ -55,12 +57,15 @@ class EnergyConfig(Config):
     fc_worst_steps: int = 3
     fc_worst_tau: float = 0.005
     fc_worst_reseed: int = 25
+    fc_separating_every: int = 4
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             if f.name.startswith("w_"):
                 require_non_negative(f.name, getattr(self, f.name))
         require_non_negative("collision_margin_m", self.collision_margin_m)
+        if self.fc_separating_every < 1:
+            raise ConfigError(f"fc_separating_every must be >= 1, got {self.fc_separating_every}")
         if self.fc_worst_directions == 1:
             raise ConfigError("fc_worst_directions must be 0 (off) or >= 2, got 1")
         for name in ("fc_worst_directions", "fc_worst_steps", "fc_worst_reseed"):

@@ -45,6 +45,39 @@ __all__ = [
 ]
 
 
+#: ``exp`` arguments are clamped here: smaller terms are below float32's normal range (~1e-38),
+#: where CPUs compute denormals 20x slower, and are negligible next to the largest term (1).
+_LSE_FLOOR = -60.0
+
+
+class _LogSumExp(torch.autograd.Function):
+    """``logsumexp`` over the last axis, underflow-clamped, with the softmax saved for backward."""
+
+    @staticmethod
+    def forward(ctx: torch.autograd.function.FunctionCtx, x: torch.Tensor) -> torch.Tensor:
+        m = x.detach().amax(dim=-1, keepdim=True)
+        e = (x.detach() - m).clamp_(min=_LSE_FLOOR).exp_()
+        total = e.sum(dim=-1, keepdim=True)
+        ctx.save_for_backward(e.div_(total))  # softmax
+        return (total.log_() + m).squeeze(-1)
+
+    @staticmethod
+    def backward(ctx: torch.autograd.function.FunctionCtx, g: torch.Tensor) -> torch.Tensor:
+        (p,) = ctx.saved_tensors  # type: ignore[attr-defined]
+        out: torch.Tensor = g.unsqueeze(-1) * p
+        return out
+
+
+def logsumexp_last(x: torch.Tensor) -> torch.Tensor:
+    """``log sum exp`` over the last axis, (..., N) -> (...), differentiable.
+
+    Equal to :func:`torch.logsumexp` up to terms ``exp(-60)`` times the largest, and several
+    times faster on a CPU for the soft-margin shapes (a small last axis; no denormals).
+    """
+    out: torch.Tensor = _LogSumExp.apply(x)  # type: ignore[no-untyped-call]
+    return out
+
+
 def sphere_directions(
     n: int,
     dim: int = 6,
@@ -127,16 +160,16 @@ def soft_fc_margin(
     logits = torch.baddbmm(
         bias.unsqueeze(1), (directions / tau_w).expand(B, -1, -1), wrenches.transpose(1, 2)
     )
-    h = tau_w * torch.logsumexp(logits, dim=-1)  # (B, Dir) soft support function
+    h = tau_w * logsumexp_last(logits)  # (B, Dir) soft support function
     if extra_directions is not None:
         if extra_directions.ndim != 3 or extra_directions.shape[0] != B or extra_directions.shape[-1] != 6:
             raise ShapeError(
                 f"extra_directions must have shape ({B}, K, 6), got {tuple(extra_directions.shape)}"
             )
         lx = torch.baddbmm(bias.unsqueeze(1), extra_directions / tau_w, wrenches.transpose(1, 2))  # (B, K, M)
-        h = torch.cat([h, tau_w * torch.logsumexp(lx, dim=-1)], dim=1)  # (B, Dir + K)
+        h = torch.cat([h, tau_w * logsumexp_last(lx)], dim=1)  # (B, Dir + K)
         n_dir = h.shape[1]
-    q: torch.Tensor = -tau_d * (torch.logsumexp(-h / tau_d, dim=-1) - math.log(n_dir))  # (B,)
+    q: torch.Tensor = -tau_d * (logsumexp_last(-h / tau_d) - math.log(n_dir))  # (B,)
     return q
 
 
@@ -181,7 +214,9 @@ def worst_directions(
     )  # (B, 1, M)
     d = start / start.norm(dim=-1, keepdim=True).clamp(min=1e-12)
     for _ in range(steps):
-        p = torch.softmax(torch.baddbmm(bias, d / tau, w.transpose(1, 2)), dim=-1)  # (B, K, M)
+        z = torch.baddbmm(bias, d / tau, w.transpose(1, 2))  # (B, K, M)
+        p = (z - z.amax(dim=-1, keepdim=True)).clamp_(min=_LSE_FLOOR).exp_()
+        p = p / p.sum(dim=-1, keepdim=True)  # softmax without denormals
         g = p @ w  # (B, K, 6) gradient of h
         g = g - (g * d).sum(-1, keepdim=True) * d  # tangent part
         d = d - step_size * g

@@ -38,8 +38,8 @@ def _track_worst(
     ``K - 1`` directions are started, and every ``fc_worst_reseed`` iterations refreshed, from
     the lowest-support directions of the fixed set (the tracked ones are kept when they are
     still lower); in between, a few descent steps per iteration follow the moving wrenches. The
-    K-th is recomputed every iteration: the separating direction (Gilbert) of the wrenches of
-    the regions in contact.
+    K-th is the separating direction (Gilbert) of the wrenches of the regions in contact,
+    recomputed every ``fc_separating_every`` iterations.
     """
     ec = problem.config.energy
     k = ec.fc_worst_directions
@@ -57,11 +57,15 @@ def _track_worst(
     else:
         tracked, steps = worst[:, :-1], ec.fc_worst_steps
     tracked = worst_directions(wrenches, tracked, weights, steps, ec.fc_worst_tau, ec.fc_weight_scale)
-    # plus the exact failing direction of the regions in contact by the gate's tolerance
-    soft, tol = ec.fc_contact_soft_m, problem.config.gates.contact_tol_m
-    w_tol = 1.0 / (1.0 + math.exp(-(soft - tol) / (0.4 * soft)))  # the weight of a gap of `tol`
-    sep, _ = separating_directions(wrenches, weights >= w_tol)
-    return torch.cat([tracked, sep.unsqueeze(1)], dim=1)
+    # plus the exact failing direction of the regions in contact by the gate's tolerance,
+    # recomputed every `fc_separating_every` iterations (kept in between: wrenches move slowly)
+    if worst is None or it % ec.fc_separating_every == 0:
+        soft, tol = ec.fc_contact_soft_m, problem.config.gates.contact_tol_m
+        w_tol = 1.0 / (1.0 + math.exp(-(soft - tol) / (0.4 * soft)))  # the weight of a gap of `tol`
+        sep = separating_directions(wrenches, weights >= w_tol)[0].unsqueeze(1)
+    else:
+        sep = worst[:, -1:]
+    return torch.cat([tracked, sep], dim=1)
 
 
 def optimize(
