@@ -11,7 +11,13 @@ import torch
 from synmandex.geometry import make_transform
 from synmandex.grasp.config import GraspConfig, OptimizerConfig
 from synmandex.grasp.evaluate import evaluate_grasps
-from synmandex.grasp.objective import capsule_axis_points, evaluate_energy, region_contacts, sdf_first_order
+from synmandex.grasp.objective import (
+    _unit_normals,
+    capsule_axis_points,
+    evaluate_energy,
+    region_contacts,
+    sdf_first_order,
+)
 from synmandex.grasp.optimize import optimize
 from synmandex.grasp.problem import build_grasp_problem
 from synmandex.grasp.records import load_grasps, save_grasps
@@ -94,6 +100,15 @@ def test_energy_terms_and_gradient(apple, xhand) -> None:  # type: ignore[no-unt
         assert g[0, k].item() == pytest.approx(fd.item(), rel=1e-3, abs=1e-3)
 
 
+def test_unit_normals_fall_back_where_the_sdf_gradient_vanishes() -> None:
+    grad = torch.tensor([[0.0, 0.0, 0.0], [0.0, 3.0, 4.0], [0.0, 0.0, 0.0]], dtype=torch.float64)
+    x = torch.tensor([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0]], dtype=torch.float64)
+    n = _unit_normals(grad, x)
+    torch.testing.assert_close(
+        n, torch.tensor([[0.0, 0.0, 1.0], [0.0, 0.6, 0.8], [0.0, 1.0, 0.0]], dtype=torch.float64)
+    )
+
+
 def test_hand_inside_object_is_penetrating(apple, xhand) -> None:  # type: ignore[no-untyped-def]
     p = build_grasp_problem([xhand], apple, CFG)
     fk0 = xhand.forward_kinematics(xhand.q_open[None])
@@ -101,7 +116,9 @@ def test_hand_inside_object_is_penetrating(apple, xhand) -> None:  # type: ignor
     # Put the palm centre at the object's centre.
     T = make_transform(torch.eye(3, dtype=torch.float64), (p.centre - palm).to(torch.float64))
     s = state_from_poses(p, [T[None]], [xhand.q_open[None].clone()])
-    assert evaluate_energy(p, s, s).pen.item() > 0
+    terms = evaluate_energy(p, s, s)
+    assert terms.pen.item() > 0
+    assert all(np.isfinite(v) for v in terms.means().values())
     ev = evaluate_grasps(p, s)
     assert not ev.gate_pen[0]
     assert ev.pen_mm[0] > 10

@@ -7,7 +7,7 @@ import pytest
 import torch
 import trimesh
 
-from synmandex.errors import ShapeError
+from synmandex.errors import NonFiniteError, ShapeError
 from synmandex.objects import SDFConfig, SDFGrid, build_object, build_sdf_grid, check_sdf, class_names
 from synmandex.objects import sdf as sdf_module
 from synmandex.objects.sdf import corner_table, trilinear_sdf
@@ -172,3 +172,7 @@ def test_fast_query_handles_empty_and_non_finite_points() -> None:
     assert q.grad.shape == (0, 3)
     q = grid.query(torch.tensor([[1e30, 0.0, 0.0]]))
     assert torch.isfinite(q.grad).all()
+    with pytest.raises(NonFiniteError, match="1 point"):
+        grid.query(torch.tensor([[0.0, 0.0, 0.0], [float("nan"), 0.0, 0.0]]))
+    with pytest.raises(NonFiniteError, match="finite"):
+        grid.query(torch.tensor([[float("inf"), 0.0, 0.0]]))

@@ -99,6 +99,19 @@ def sdf_first_order(grid: SDFGrid, points: torch.Tensor) -> SDFQuery:
     return SDFQuery(s, g)
 
 
+def _unit_normals(grad: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """Unit SDF gradients (..., 3); where the gradient vanishes (on the medial axis of the
+    interpolated grid, e.g. the axis of a cylinder deep inside it) the direction from the
+    object-frame origin to the point, or +z, so that contact normals stay finite."""
+    g_norm = grad.norm(dim=-1, keepdim=True)
+    r = x.detach()
+    r_norm = r.norm(dim=-1, keepdim=True)
+    up = torch.zeros_like(r)
+    up[..., 2] = 1.0
+    fallback = torch.where(r_norm > 1e-9, r / r_norm.clamp(min=1e-9), up)
+    return torch.where(g_norm > 1e-6, grad / g_norm.clamp(min=1e-6), fallback)
+
+
 def region_contacts(
     regions: HandRegions,
     axis_sdf: torch.Tensor,
@@ -144,7 +157,7 @@ def region_contacts(
         d = torch.gather(gap, 1, best)  # (B, R)
         grad = torch.gather(axis_grad, 1, best.unsqueeze(-1).expand(-1, -1, 3))
         s = torch.gather(axis_sdf, 1, best)
-    n_out = grad / grad.norm(dim=-1, keepdim=True).clamp(min=1e-9)
+    n_out = _unit_normals(grad, x)
     return RegionContacts(x - r.unsqueeze(-1) * n_out, d, x - s.unsqueeze(-1) * n_out, n_out)
 
 

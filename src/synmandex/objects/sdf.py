@@ -22,7 +22,7 @@ import numpy as np
 import torch
 import trimesh
 
-from synmandex.errors import MeshError, ShapeError
+from synmandex.errors import MeshError, NonFiniteError, ShapeError
 from synmandex.objects.config import SDFConfig
 
 _CORNERS = ((0, 0, 0), (0, 0, 1), (0, 1, 0), (0, 1, 1), (1, 0, 0), (1, 0, 1), (1, 1, 0), (1, 1, 1))
@@ -367,6 +367,9 @@ class SDFGrid:
         """
         if not isinstance(p_object, torch.Tensor) or not p_object.is_floating_point():
             raise ShapeError(f"p_object must be a floating-point torch.Tensor, got {type(p_object).__name__}")
+        if not bool(torch.isfinite(p_object).all()):
+            bad = int((~torch.isfinite(p_object)).any(dim=-1).sum())
+            raise NonFiniteError(f"p_object must be finite, got {bad} point(s) with NaN or inf coordinates")
         if compiled:
             corners, origin = self._buffers(p_object.device, p_object.dtype)
             return _compiled_kernel()(corners, self.shape, origin, self.spacing_m, p_object, True)
