@@ -138,7 +138,8 @@ def find_assets_dir() -> Path | None:
     """The development assets folder: ``$SYNMANDEX_ASSETS``, else ``../shared/assets``.
 
     ``../shared/assets`` is looked for relative to the current directory and to the source
-    checkout (two levels above ``src/``). Returns ``None`` when neither exists.
+    checkout (beside the repository root that holds ``src/``). Returns ``None`` when neither
+    exists.
     """
     env = os.environ.get(ASSETS_ENV)
     if env:
@@ -146,8 +147,8 @@ def find_assets_dir() -> Path | None:
         return p.resolve() if p.is_dir() else None
     here = Path(__file__).resolve()
     candidates = [Path.cwd() / ".." / "shared" / "assets"]
-    if len(here.parents) > 3:
-        candidates.append(here.parents[3] / ".." / "shared" / "assets")
+    if len(here.parents) > 2:  # .../REPO/src/synmandex/environment.py -> REPO/../shared/assets
+        candidates.append(here.parents[2] / ".." / "shared" / "assets")
     for c in candidates:
         if c.is_dir():
             return c.resolve()

@@ -52,3 +52,19 @@ def test_assets_env_override(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) ->
     assert find_assets_dir() == tmp_path.resolve()
     monkeypatch.setenv("SYNMANDEX_ASSETS", str(tmp_path / "missing"))
     assert find_assets_dir() is None
+
+
+def test_assets_found_beside_the_checkout_from_any_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import synmandex.environment as env
+
+    monkeypatch.delenv("SYNMANDEX_ASSETS", raising=False)
+    repo = tmp_path / "repo"
+    (repo / "src" / "synmandex").mkdir(parents=True)
+    (tmp_path / "shared" / "assets").mkdir(parents=True)
+    monkeypatch.setattr(env, "__file__", str(repo / "src" / "synmandex" / "environment.py"))
+    elsewhere = tmp_path / "a" / "b"
+    elsewhere.mkdir(parents=True)
+    monkeypatch.chdir(elsewhere)  # ../shared/assets does not exist from here
+    assert env.find_assets_dir() == (tmp_path / "shared" / "assets").resolve()
