@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from synmandex._io import atomic_write_bytes
 from synmandex.arm.config import ArmConfig
 from synmandex.arm.ik import (
     IKResult,
@@ -48,7 +49,6 @@ from synmandex.arm.ik import (
 from synmandex.arm.robot import ArmHand
 from synmandex.arm.scene import ArmScene
 from synmandex.errors import ShapeError
-from synmandex.grasp.records import _atomic_write  # the project's one atomic writer
 from synmandex.objects.sdf import SDFGrid
 from synmandex.sim.record import palm_normal_wrist, squeeze_direction
 from synmandex.sim.scene import pose7
@@ -326,8 +326,8 @@ def save_rollouts(out_dir: str | Path, results: Sequence[RolloutResult], meta: d
         )
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays)  # type: ignore[arg-type]
-    _atomic_write(d / "rollouts.npz", buf.getvalue())
-    _atomic_write(
+    atomic_write_bytes(d / "rollouts.npz", buf.getvalue())
+    atomic_write_bytes(
         d / "rollouts.json", (json.dumps({"meta": meta, "rollouts": rows}, indent=1) + "\n").encode()
     )
 

@@ -19,30 +19,18 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from synmandex._io import atomic_write_bytes
 from synmandex.errors import AssetNotFoundError, DatasetError
 from synmandex.grasp.evaluate import GraspEvaluation
 from synmandex.grasp.optimize import OptimizeResult
 from synmandex.grasp.problem import GraspProblem
 
 RECORD_VERSION = 1
-
-
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        Path(tmp).replace(path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def grasp_arrays(problem: GraspProblem, result: OptimizeResult, ev: GraspEvaluation) -> dict[str, np.ndarray]:
@@ -76,7 +64,7 @@ def save_grasps(
 
     buf = io.BytesIO()
     np.savez_compressed(buf, **grasp_arrays(problem, result, ev))  # type: ignore[arg-type]
-    _atomic_write(d / "grasps.npz", buf.getvalue())
+    atomic_write_bytes(d / "grasps.npz", buf.getvalue())
     summary: dict[str, Any] = {
         "version": RECORD_VERSION,
         "object": problem.object_name,
@@ -88,8 +76,8 @@ def save_grasps(
         "optimize_seconds": result.seconds,
         **(extra or {}),
     }
-    _atomic_write(d / "config.yaml", problem.config.to_yaml().encode())
-    _atomic_write(d / "summary.json", json.dumps(summary, indent=2).encode())
+    atomic_write_bytes(d / "config.yaml", problem.config.to_yaml().encode())
+    atomic_write_bytes(d / "summary.json", json.dumps(summary, indent=2).encode())
     return summary
 
 

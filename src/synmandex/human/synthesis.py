@@ -33,14 +33,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
+from synmandex._io import atomic_write
 from synmandex.config import Config, require_in_range, require_positive
 from synmandex.errors import DatasetError, ShapeError
 from synmandex.geometry import matrix_to_rot6d
@@ -697,29 +696,16 @@ _ARRAYS = (
 _LABELS = ("grasp_type", "pattern", "side", "role", "part", "dof_names", "shape_names")
 
 
-def _atomic_write(path: Path, write: Any) -> None:
-    """Write through ``write(tmp_path)`` to a temporary file in the same folder, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    tmp = Path(name)
-    try:
-        write(tmp)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def save_grasp_set(grasps: HumanGraspSet, stem: str | Path) -> tuple[Path, Path]:
     """Write ``stem.npz`` (arrays) and ``stem.json`` (labels, names, counts), each atomically."""
     stem = Path(stem)
     npz, js = stem.with_suffix(".npz"), stem.with_suffix(".json")
     arrays = {k: getattr(grasps, k) for k in _ARRAYS}
-    _atomic_write(npz, lambda p: np.savez(p, **arrays))
+    atomic_write(npz, lambda p: np.savez(p, **arrays))
     meta: dict[str, Any] = {k: list(getattr(grasps, k)) for k in _LABELS}
     meta |= {"version": FORMAT_VERSION, "object_name": grasps.object_name, "n": len(grasps)}
     meta["type_counts"] = grasps.type_counts()
-    _atomic_write(js, lambda p: Path(p).write_text(json.dumps(meta, indent=1) + "\n"))
+    atomic_write(js, lambda p: Path(p).write_text(json.dumps(meta, indent=1) + "\n"))
     return npz, js
 
 

@@ -10,11 +10,13 @@ renamed, so a crash never leaves a half-written entry.
 from __future__ import annotations
 
 import hashlib
+import io
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from synmandex._io import atomic_write_bytes
 
 #: Bump when the layout or the meaning of a cached field changes.
 CACHE_VERSION = "objects-1"
@@ -47,17 +49,9 @@ def entry_path(root: Path, key: str) -> Path:
 
 def write_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Write ``arrays`` as an .npz at ``path`` via a temporary file and an atomic rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)  # type: ignore[arg-type]
-            fh.flush()
-            os.fsync(fh.fileno())
-        Path(tmp).replace(path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)  # type: ignore[arg-type]
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def read_entry(path: Path) -> dict[str, np.ndarray] | None:

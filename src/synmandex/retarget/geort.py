@@ -38,6 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from synmandex._io import atomic_write
 from synmandex.config import Config, require_in_range, require_non_negative, require_positive
 from synmandex.errors import ConfigError, DatasetError, UnknownNameError
 from synmandex.hands.model import HandFK, HandModel
@@ -439,11 +440,7 @@ def evaluate_terms(
 
 def save_geort(gmap: GeoRTMap, path: str | Path) -> Path:
     """Write ``gmap`` to ``path`` (.pt) atomically."""
-    import os
-    import tempfile
-
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     header = {
         "hand_name": gmap.hand_name,
         "side": gmap.side,
@@ -458,15 +455,12 @@ def save_geort(gmap: GeoRTMap, path: str | Path) -> Path:
         "lower": gmap.lower.clone(),
         "upper": gmap.upper.clone(),
     }
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".pt")
-    os.close(fd)
-    tmp = Path(name)
-    try:
+
+    def _write(tmp: Path) -> None:
         torch.save(payload, tmp)
         tmp.chmod(0o644)  # mkstemp makes it private; a checkpoint is package data
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
+
+    atomic_write(path, _write)
     return path
 
 

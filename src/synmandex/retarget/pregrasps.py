@@ -12,15 +12,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
+from synmandex._io import atomic_write
 from synmandex.errors import ConfigError, DatasetError, ShapeError
 from synmandex.hands.model import HandModel
 from synmandex.human.synthesis import HumanGraspSet
@@ -160,28 +159,16 @@ def retarget_grasp_set(
     )
 
 
-def _atomic_write(path: Path, write: Callable[[Path], Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    tmp = Path(name)
-    try:
-        write(tmp)
-        tmp.replace(path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def save_pregrasps(pre: RobotPregrasps, stem: str | Path) -> tuple[Path, Path]:
     """Write ``stem.npz`` (arrays) and ``stem.json`` (labels), each atomically."""
     stem = Path(stem)
     stem = stem.with_suffix("") if stem.suffix in (".npz", ".json") else stem
     npz, js = stem.with_suffix(".npz"), stem.with_suffix(".json")
     arrays = {k: getattr(pre, k) for k in _ARRAYS}
-    _atomic_write(npz, lambda p: np.savez(p, **arrays))
+    atomic_write(npz, lambda p: np.savez(p, **arrays))
     meta: dict[str, Any] = {k: list(getattr(pre, k)) for k in _LABELS}
     meta |= {"version": FORMAT_VERSION, "object_name": pre.object_name, "n": len(pre)}
-    _atomic_write(js, lambda p: p.write_text(json.dumps(meta, indent=1) + "\n"))
+    atomic_write(js, lambda p: p.write_text(json.dumps(meta, indent=1) + "\n"))
     return npz, js
 
 

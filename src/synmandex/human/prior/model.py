@@ -21,8 +21,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import io
-import os
-import tempfile
 import time
 import warnings
 from collections.abc import Callable
@@ -32,6 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch
 
+from synmandex._io import atomic_write_bytes
 from synmandex.config import Config, require_positive
 from synmandex.errors import AssetNotFoundError, ConfigError, DatasetError, ShapeError
 from synmandex.human.prior.ddpm import Schedule, ScheduleConfig, ddim_sample, diffusion_loss, make_schedule
@@ -430,14 +429,7 @@ def save_checkpoint(model: PriorModel, path: str | Path) -> None:
     p.parent.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     torch.save(model.state(), buf)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(buf.getvalue())
-        Path(tmp).replace(p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write_bytes(p, buf.getvalue())
 
 
 def load_checkpoint(
