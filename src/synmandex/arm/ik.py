@@ -370,39 +370,29 @@ def _seeds(
     return torch.cat(out, 1)
 
 
+#: The per-candidate fields of :class:`ArmTargets` (one row per candidate).
+_PER_CANDIDATE = (
+    "T_world_wrist",
+    "q_hand",
+    "keypoints",
+    "kp_wrist",
+    "kp_jac",
+    "cap_a",
+    "cap_b",
+    "cap_r",
+    "palm_a",
+    "palm_b",
+)
+
+
 def _expand(tg: ArmTargets, S: int) -> ArmTargets:
     """Every per-candidate field repeated S times (row b * S + s)."""
-    keys = (
-        "T_world_wrist",
-        "q_hand",
-        "keypoints",
-        "kp_wrist",
-        "kp_jac",
-        "cap_a",
-        "cap_b",
-        "cap_r",
-        "palm_a",
-        "palm_b",
-    )
-    f = {k: getattr(tg, k) for k in keys}
-    return dataclasses.replace(tg, **{k: v.repeat_interleave(S, 0) for k, v in f.items()})
+    return dataclasses.replace(tg, **{k: getattr(tg, k).repeat_interleave(S, 0) for k in _PER_CANDIDATE})
 
 
 def _rows(tg: ArmTargets, idx: torch.Tensor) -> ArmTargets:
     """The rows ``idx`` of an expanded :class:`ArmTargets`."""
-    keys = (
-        "T_world_wrist",
-        "q_hand",
-        "keypoints",
-        "kp_wrist",
-        "kp_jac",
-        "cap_a",
-        "cap_b",
-        "cap_r",
-        "palm_a",
-        "palm_b",
-    )
-    return dataclasses.replace(tg, **{k: getattr(tg, k)[idx] for k in keys})
+    return dataclasses.replace(tg, **{k: getattr(tg, k)[idx] for k in _PER_CANDIDATE})
 
 
 def _solve_arm(
