@@ -262,7 +262,7 @@ def evaluate_energy_and_wrenches(
         contact = contact + contact_distance_energy(rc.sdf, act)
         p_list.append(rc.surface_points - problem.com)
         n_list.append(-rc.normals_out)
-        m_list.append(act if w.fc_active_only else torch.ones_like(act))
+        m_list.append(act)
         # Soft "in contact" weight: ~1 at the surface, ~0 a centimetre away.
         wt_list.append(torch.sigmoid((soft_m - rc.sdf) / (0.4 * soft_m)))
         ini = init.hands[h]
@@ -278,9 +278,9 @@ def evaluate_energy_and_wrenches(
         hh = margin_energy(d.flatten(1), w.collision_margin_m)
     p = torch.cat(p_list, dim=1)  # (B, R_all, 3)
     n_in = torch.cat(n_list, dim=1)
-    mask = torch.cat(m_list, dim=1)  # (B, R_all)
     wr = edge_wrenches(p, n_in, problem.radius, problem.config.gates.mu, 4)  # (B, R_all * 4, 6)
-    wmask = mask.repeat_interleave(4, dim=1) if w.fc_active_only else None
+    # only the active regions count in the surrogate when fc_active_only
+    wmask = torch.cat(m_list, dim=1).repeat_interleave(4, dim=1) if w.fc_active_only else None
     wts = torch.cat(wt_list, dim=1).repeat_interleave(4, dim=1)  # (B, R_all * 4)
     fc = -soft_fc_margin(
         wr,
