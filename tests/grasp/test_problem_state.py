@@ -38,7 +38,10 @@ def test_problem_rejects_three_hands(apple, xhand) -> None:  # type: ignore[no-u
         build_grasp_problem([xhand, xhand, xhand], apple, CFG)
 
 
-def test_random_init_faces_object_and_is_seeded(apple, xhand) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize(("side", "palm_axis"), [("right", 1.0), ("left", -1.0)])
+def test_random_init_faces_object_and_is_seeded(apple, xhand, xhand_left, side, palm_axis) -> None:  # type: ignore[no-untyped-def]
+    # The palm (not the back of the hand) faces the object: XHand right +y, left -y.
+    xhand = xhand if side == "right" else xhand_left
     p = build_grasp_problem([xhand], apple, CFG)
     a = random_init(p, 16, torch.Generator().manual_seed(3))
     b = random_init(p, 16, torch.Generator().manual_seed(3))
@@ -50,7 +53,7 @@ def test_random_init_faces_object_and_is_seeded(apple, xhand) -> None:  # type: 
     T = hs.T_object_wrist
     fk = xhand.forward_kinematics(hs.q, T)
     palm = fk.keypoints[:, xhand.keypoint_names.index("palm_center")]
-    palm_normal = T[:, :3, 1]  # +y of the wrist frame is out of the palm
+    palm_normal = palm_axis * T[:, :3, 1]  # out of the palm
     to_centre = p.centre - palm
     cos = (palm_normal * to_centre).sum(-1) / to_centre.norm(dim=-1)
     assert (cos > 0.99).all()

@@ -10,12 +10,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import torch
 
 from synmandex.errors import ShapeError
 from synmandex.geometry import make_transform, matrix_to_rot6d, rot6d_to_matrix
 from synmandex.grasp.problem import GraspProblem
+
+if TYPE_CHECKING:
+    from synmandex.hands.model import HandModel
 
 
 @dataclasses.dataclass(frozen=True)
@@ -198,14 +202,13 @@ def random_init(problem: GraspProblem, batch_size: int, generator: torch.Generat
     return GraspState(tuple(hands))
 
 
-def _palm_normal(hand: object) -> tuple[float, float, float]:
-    """The palm normal in the wrist frame from the hand's palm-frame description."""
-    frame = getattr(getattr(hand, "spec", None), "palm_frame", {}) or {}
-    for axis, vec in (("x", (1.0, 0.0, 0.0)), ("y", (0.0, 1.0, 0.0)), ("z", (0.0, 0.0, 1.0))):
-        text = str(frame.get(axis, "")).lower()
-        if "out of the palm" in text or "palmar" in text or "palm normal" in text:
-            return vec
-    return (0.0, 1.0, 0.0)
+def _palm_normal(hand: HandModel) -> tuple[float, float, float]:
+    """The palm normal in the wrist frame: the normal of the hand's palm contact region (the
+    rule the simulator uses to back off pre-grasps; XHand right +y, left -y)."""
+    from synmandex.sim.record import palm_normal_wrist
+
+    n = palm_normal_wrist(hand)
+    return (float(n[0]), float(n[1]), float(n[2]))
 
 
 def _sample_active(
