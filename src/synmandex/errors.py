@@ -57,6 +57,10 @@ class DatasetError(SynmandexError, ValueError):
     """An on-disk dataset is missing entries, has the wrong schema or is corrupt."""
 
 
+class DatasetMismatchError(DatasetError):
+    """An existing dataset was written with another run configuration (meta hash)."""
+
+
 class SimulationError(SynmandexError, RuntimeError):
     """A simulation could not be built or became unstable."""
 
