@@ -10,6 +10,9 @@ import torch
 
 from synmandex.environment import find_assets_dir
 
+# Offscreen renders in tests use EGL (as `make test` does); mujoco reads this when first imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 # Each xdist worker gets one thread: two workers on two cores, no oversubscription.
 if os.environ.get("PYTEST_XDIST_WORKER"):
     torch.set_num_threads(1)

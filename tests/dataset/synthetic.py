@@ -120,3 +120,25 @@ def assert_entries_equal(a: ObjectEntry, b: ObjectEntry) -> None:
                 assert x.tobytes() == y.tobytes(), f.name
         else:
             assert x == y, f.name
+
+
+def make_posed_entry(
+    hands: Sequence[str] = ("xhand_right", "xhand_left"), labels: Sequence[str] = LABELS, name: str = "mug"
+) -> ObjectEntry:
+    """An entry of the mug (named ``name``) resting on the table with each palm facing it from
+    9 cm (the right hand from -y, the left from +y; XHand palm normals are +y / -y of the
+    wrist), half-closed fingers."""
+    import dataclasses
+
+    from synmandex.sim.evaluate import table_placement
+
+    e = make_entry(name, hands=hands, labels=labels, source="mug")
+    Tw = np.tile(np.eye(4), (e.n, len(hands), 1, 1))
+    for h, hand in enumerate(hands):
+        Tw[:, h, :3, 3] = [0.0, 0.09 if hand.endswith("left") else -0.09, 0.05]
+    return dataclasses.replace(
+        e,
+        T_world_object=table_placement("mug"),
+        T_object_wrist_grasp=Tw,
+        q_grasp=np.full_like(e.q_grasp, 0.3),
+    )

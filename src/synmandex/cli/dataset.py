@@ -65,6 +65,26 @@ def register(app: typer.Typer) -> None:
         if problems:
             raise typer.Exit(1)
 
+    @ds.command("report")
+    def report_cmd(
+        run_dir: Annotated[Path, typer.Argument(help="A generation run folder.")],
+        renders: Annotated[
+            int, typer.Option("--renders", min=0, help="Admitted grasps rendered per object.")
+        ] = 3,
+        width: Annotated[int, typer.Option("--width", min=16)] = 200,
+        height: Annotated[int, typer.Option("--height", min=16)] = 150,
+    ) -> None:
+        """Write RUN_DIR/report.html from report.json (or the dataset) with offscreen renders."""
+        import os
+
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        from synmandex.dataset.report import write_report_html
+
+        path = write_report_html(
+            run_dir, renders_per_object=renders, size=(width, height), renders=renders > 0
+        )
+        typer.echo(f"wrote {path}")
+
     @ds.command("export")
     def export_cmd(
         run_dir: Annotated[Path, typer.Argument(help="A generation run folder.")],

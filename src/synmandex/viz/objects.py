@@ -48,6 +48,11 @@ def render_views(
 
 def write_png(path: str | Path, image: np.ndarray) -> None:
     """Write an (H, W, 3) uint8 image as PNG (zlib only, no imaging library needed)."""
+    Path(path).write_bytes(png_bytes(image))
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """The PNG encoding of an (H, W, 3) uint8 image (zlib only)."""
     img = np.ascontiguousarray(image, dtype=np.uint8)
     height, width, _ = img.shape
     raw = b"".join(b"\x00" + img[y].tobytes() for y in range(height))  # filter type 0 per row
@@ -57,4 +62,4 @@ def write_png(path: str | Path, image: np.ndarray) -> None:
 
     png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
     png += chunk(b"IDAT", zlib.compress(raw, 9)) + chunk(b"IEND", b"")
-    Path(path).write_bytes(png)
+    return png

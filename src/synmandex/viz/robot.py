@@ -1,0 +1,214 @@
+"""Offscreen renders of robot-hand grasps from the dataset (imported by reports and the CLI only).
+
+The validation scene (:func:`synmandex.sim.scene.scene_xml`: the object's convex parts on a
+table and each hand's MuJoCo export) is posed at candidate ``i`` of an
+:class:`~synmandex.dataset.ObjectEntry` (object at ``T_world_object``, wrists at
+``T_world_object @ T_object_wrist_grasp``, joints ``q_grasp``) and rendered with
+``mujoco.Renderer``; nothing is simulated. ``MUJOCO_GL`` must be set (e.g. ``egl``) before
+mujoco is first imported.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import xml.etree.ElementTree as ET
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from synmandex.errors import ConfigError, SimulationError
+
+if TYPE_CHECKING:
+    from synmandex.dataset.schema import ObjectEntry
+    from synmandex.sim.record import SimObject
+
+__all__ = ["GraspRenderer", "GraspView", "render_grasp"]
+
+#: Hand colours in hand order (the first hand blue-grey, the second orange), object and table.
+HAND_RGBA = ("0.35 0.5 0.8 1", "0.9 0.55 0.25 1")
+OBJECT_RGBA = "0.75 0.72 0.65 1"
+TABLE_RGBA = "0.92 0.92 0.92 1"
+
+Which = Literal["grasp", "pregrasp"]
+
+
+@dataclasses.dataclass
+class GraspView:
+    """A posed scene and the camera that frames it (:meth:`GraspRenderer.pose`).
+
+    Attributes:
+        model, data: ``mujoco.MjModel`` / ``MjData`` at the candidate's configuration.
+        camera: a free ``mujoco.MjvCamera`` looking at the object and the hands.
+        hand_geoms: per hand, its geom ids.
+        object_geoms: the object's geom ids.
+    """
+
+    model: Any
+    data: Any
+    camera: Any
+    hand_geoms: tuple[np.ndarray, ...]
+    object_geoms: np.ndarray
+
+
+def _style(xml: str, hand_roots: list[str], width: int, height: int) -> str:
+    """Add lights, shadows, the offscreen size and colours to a validation scene's MJCF."""
+    root = ET.fromstring(xml)
+    visual = ET.SubElement(root, "visual")
+    ET.SubElement(visual, "quality", shadowsize="512")
+    ET.SubElement(visual, "global", offwidth=str(max(width, 64)), offheight=str(max(height, 64)))
+    ET.SubElement(visual, "headlight", ambient="0.35 0.35 0.35", diffuse="0.5 0.5 0.5")
+    world = root.find("worldbody")
+    if world is None:
+        raise SimulationError("a validation scene without a <worldbody>")
+    ET.SubElement(
+        world, "light", pos="0.3 -0.4 1.2", dir="-0.2 0.3 -1", directional="true", castshadow="true"
+    )
+    for geom in world.iter("geom"):
+        if geom.get("name") == "table":
+            geom.set("rgba", TABLE_RGBA)
+    for body in world.iter("body"):
+        if body.get("name") == "object":
+            for g in body.iter("geom"):
+                g.set("rgba", OBJECT_RGBA)
+        elif body.get("name") in hand_roots:
+            rgba = HAND_RGBA[hand_roots.index(str(body.get("name"))) % len(HAND_RGBA)]
+            for g in body.iter("geom"):
+                g.set("rgba", rgba)
+    return ET.tostring(root, encoding="unicode")
+
+
+class GraspRenderer:
+    """Renders candidates of one entry: the scene is compiled once, each render poses it.
+
+    Args:
+        entry: an object's entry.
+        width, height: the image size.
+        obj: the object as the simulator sees it; default ``resolve_object(entry.source)``.
+
+    Use as a context manager (or call :meth:`close`) to free the GL context.
+    """
+
+    def __init__(
+        self, entry: ObjectEntry, width: int = 160, height: int = 120, obj: SimObject | None = None
+    ) -> None:
+        import mujoco
+
+        from synmandex.hands import get_hand
+        from synmandex.sim.config import SimConfig
+        from synmandex.sim.evaluate import resolve_object
+        from synmandex.sim.scene import Scene, scene_xml
+
+        if width < 1 or height < 1:
+            raise ConfigError(f"image size must be positive, got {width=} {height=}")
+        self.entry, self.width, self.height = entry, width, height
+        self.obj = obj if obj is not None else resolve_object(entry.source)
+        self.hands = [get_hand(h) for h in entry.hands]
+        xml = scene_xml(self.obj, self.hands, SimConfig(), table=True, gravity=False)
+        self.scene = Scene(_style(xml, [h.link_names[0] for h in self.hands], width, height), self.hands)
+        m = self.scene.model
+        self.hand_geoms = tuple(
+            np.flatnonzero(
+                np.isin(
+                    m.geom_bodyid, [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in h.link_names]
+                )
+            )
+            for h in self.hands
+        )
+        self.object_geoms = np.asarray(self.scene.object_geoms)
+        verts = np.concatenate([p.vertices for p in self.obj.parts])  # (P, 3) object frame
+        T = entry.T_world_object
+        self._p_world = verts @ T[:3, :3].T + T[:3, 3]  # (P, 3)
+        self._renderer: Any = mujoco.Renderer(m, height, width)
+
+    def pose(self, i: int, which: Which = "grasp") -> GraspView:
+        """Put candidate ``i`` (its ``grasp`` or open ``pregrasp``) into the scene.
+
+        Raises:
+            IndexError: ``i`` out of range. ConfigError: an unknown ``which``.
+        """
+        import mujoco
+
+        from synmandex.sim.record import GraspRecord, HandGrasp
+
+        e = self.entry
+        if not 0 <= i < e.n:
+            raise IndexError(f"candidate {i} out of range: {e.name!r} has {e.n}")
+        if which not in ("grasp", "pregrasp"):
+            raise ConfigError(f"which must be 'grasp' or 'pregrasp', got {which!r}")
+        T_object_wrist = e.T_object_wrist_grasp if which == "grasp" else e.T_object_wrist_pregrasp
+        q = e.q_grasp if which == "grasp" else e.q_pregrasp
+        hgs = []
+        for h, hand in enumerate(self.hands):
+            T = e.T_world_object @ T_object_wrist[i, h]  # (4, 4) world wrist
+            qi = np.asarray(q[i, h], np.float64)
+            hgs.append(HandGrasp(hand.name, T, T, T, qi, qi, qi))
+        self.scene.reset(GraspRecord(e.name, e.T_world_object, tuple(hgs)))  # poses, mj_forward
+        # camera: between the object's centre and the wrists, across the hands / the approach
+        centre = 0.5 * (self._p_world.min(0) + self._p_world.max(0))  # (3,)
+        wrists = np.array([g.T_world_wrist_grasp[:3, 3] for g in hgs])  # (H, 3)
+        extent = float(
+            max(np.ptp(self._p_world, axis=0).max(), 2 * np.linalg.norm(wrists - centre, axis=1).max())
+        )
+        d_xy = wrists[1] - wrists[0] if len(hgs) == 2 else wrists[0] - centre
+        cam = mujoco.MjvCamera()
+        cam.lookat[:] = 0.6 * centre + 0.4 * wrists.mean(0)
+        cam.distance = 1.6 * extent + 0.12
+        cam.azimuth = float(np.degrees(np.arctan2(d_xy[1], d_xy[0]))) + 90.0
+        cam.elevation = -30.0
+        return GraspView(self.scene.model, self.scene.data, cam, self.hand_geoms, self.object_geoms)
+
+    def render(self, i: int, which: Which = "grasp", segmentation: bool = False) -> np.ndarray:
+        """(height, width, 3) uint8 RGB image of candidate ``i``; with ``segmentation``,
+        (height, width) int32 geom ids instead (-1 for the background)."""
+        view = self.pose(i, which)
+        r = self._renderer
+        if segmentation:
+            r.enable_segmentation_rendering()
+        try:
+            r.update_scene(view.data, camera=view.camera)
+            img = r.render().copy()
+        finally:
+            if segmentation:
+                r.disable_segmentation_rendering()
+        if segmentation:
+            import mujoco
+
+            ids = np.where(img[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), img[..., 0], -1)
+            return np.asarray(ids, dtype=np.int32)
+        return np.asarray(img, dtype=np.uint8)
+
+    def close(self) -> None:
+        """Free the renderer's GL context (idempotent)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> GraspRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def render_grasp(
+    entry: ObjectEntry,
+    i: int,
+    width: int = 160,
+    height: int = 120,
+    obj: SimObject | None = None,
+    which: Which = "grasp",
+) -> np.ndarray:
+    """Render candidate ``i`` of ``entry``: the hand(s) at the grasp on the object, on the table.
+
+    For several candidates of one entry, :class:`GraspRenderer` compiles the scene once.
+
+    Args:
+        entry: an object's entry; i: candidate index in ``[0, entry.n)``.
+        width, height: image size. obj: the object (default ``resolve_object(entry.source)``).
+        which: the optimised ``grasp`` or the open ``pregrasp``.
+
+    Returns:
+        (height, width, 3) uint8 RGB image; the same inputs give the same image.
+    """
+    with GraspRenderer(entry, width, height, obj=obj) as r:
+        return r.render(i, which)

@@ -1,0 +1,110 @@
+"""report_json figures against numpy on the stored arrays; report.html sections and renders."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from synmandex.dataset import DatasetWriter, funnel_counts, open_dataset, validate_dataset
+from synmandex.dataset.report import report_json, write_report_html
+from synmandex.environment import probe_render_backend
+
+from .synthetic import make_entry, make_posed_entry
+
+META = {"hands": ["xhand_right", "xhand_left"], "mode": "bimanual", "prior": "human", "config": {"seeds": 5}}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    run = tmp_path_factory.mktemp("run")
+    with DatasetWriter(run, META, fsync=False) as w:
+        w.write_object(make_posed_entry())  # mug: admitted 0, 3; fc, slip, stable
+        w.write_object(make_posed_entry(name="cup", labels=("contact", "", "fc")))
+    return run
+
+
+def test_report_json_matches_numpy(run: Path) -> None:
+    ds = open_dataset(run)
+    rep = report_json(ds, seconds=12.5)
+    entries = {e.name: e for e in ds}
+    assert rep["mode"] == "bimanual"
+    assert rep["prior"] == "human"
+    assert rep["hands"] == META["hands"]
+    assert rep["config"] == {"seeds": 5}
+    assert rep["seconds"] == 12.5
+    per = {n: funnel_counts(e.first_failed) for n, e in entries.items()}
+    assert rep["funnel"] == {k: per["mug"][k] + per["cup"][k] for k in per["mug"]}
+    assert rep["funnel"]["proposals"] == 8
+    assert rep["funnel"]["lift_admitted"] == 3
+    assert rep["per_object"]["mug"]["failures"]["slip_or_object_loss"] == 1
+    assert rep["overall"]["failures"]["fc"] == 2
+    assert rep["overall"]["failures"]["penetration"] == 0
+    assert rep["per_object"]["cup"]["seconds"] == pytest.approx(1.75)  # provenance per-stage seconds
+    both = np.concatenate([entries["mug"].metrics["g1"], entries["cup"].metrics["g1"]])
+    g1 = rep["overall"]["metrics"]["g1"]
+    assert g1["n"] == 8
+    assert g1["mean"] == pytest.approx(both.mean())
+    assert g1["q05"] == pytest.approx(np.quantile(both, 0.05))
+    assert g1["q95"] == pytest.approx(np.quantile(both, 0.95))
+    lift = rep["per_object"]["cup"]["metrics"]["lift_height_m"]  # NaN except the admitted one
+    assert lift["n"] == 1
+    assert lift["q50"] == pytest.approx(np.nanmedian(entries["cup"].metrics["lift_height_m"]))
+    json.dumps(rep, allow_nan=False)  # strict JSON: no NaN
+    (run / "report.json").write_text(json.dumps(rep))
+    assert validate_dataset(run) == []  # its funnel is the stored entries'
+
+
+def _pngs(page: str) -> list[tuple[int, int]]:
+    sizes = []
+    for b64 in re.findall(r'src="data:image/png;base64,([^"]+)"', page):
+        data = base64.b64decode(b64)
+        assert data.startswith(b"\x89PNG\r\n\x1a\n")
+        sizes.append(struct.unpack(">II", data[16:24]))
+    return sizes
+
+
+def test_report_html_tables_without_renders(run: Path) -> None:
+    page = write_report_html(run, renders=False).read_text()
+    assert "<h2>Admission funnel</h2>" in page
+    assert "<svg" in page
+    assert "<td>8</td>" in page  # proposals
+    assert '<td class="l">cup</td>' in page
+    assert "slip_or_object_loss 1" in page
+    assert _pngs(page) == []
+
+
+def test_report_html_has_renders_of_admitted_grasps_and_each_failure(run: Path) -> None:
+    if os.environ.get("MUJOCO_GL") != "egl" or probe_render_backend("egl") is not None:
+        pytest.skip("MUJOCO_GL=egl does not render here")
+    page = write_report_html(run, renders_per_object=2, size=(64, 48)).read_text()
+    # mug: 2 admitted; cup: 1 admitted; failures present: contact (cup), fc, slip, stable (mug)
+    assert _pngs(page) == [(64, 48)] * 7
+    for label in ("contact", "fc", "slip_or_object_loss", "stable"):
+        assert f"<h3>{label}</h3>" in page
+    assert "<h3>penetration</h3>" not in page
+    assert "Q_FC = -0.01 &lt;= 0" in page  # the failure's reason, escaped
+    assert 'class="warn"' not in page
+
+
+def test_report_html_says_when_renders_fail(tmp_path: Path) -> None:
+    with DatasetWriter(tmp_path, META, fsync=False) as w:
+        w.write_object(make_entry("thing", source="no_such_class"))
+    with pytest.warns(RuntimeWarning, match="renders of 'thing' failed"):
+        page = write_report_html(tmp_path, size=(32, 24)).read_text()
+    assert 'class="warn"' in page
+    assert "unknown object class &#x27;no_such_class&#x27;" in page
+
+
+def test_cli_report_without_renders(run: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from synmandex.cli import main
+
+    assert main(["dataset", "report", str(run), "--renders", "0"]) == 0
+    assert "report.html" in capsys.readouterr().out
+    assert "<h2>Per object</h2>" in (run / "report.html").read_text()
