@@ -240,7 +240,8 @@ class Dataset:
         run_dir: the run folder; ``path`` the ``dataset.zarr`` store inside it.
         schema_version, package_version, meta_hash: from the root attributes.
         meta: the run's meta dict as the writer was given it (config, hands, mode, prior).
-        objects: names of the committed objects, sorted (half-written ones never appear).
+        objects: names of the objects committed when it was opened, sorted (half-written ones
+            never appear).
     """
 
     def __init__(self, run_dir: str | Path) -> None:
