@@ -65,6 +65,7 @@ def make_entry(
         joint_names=tuple(tuple(f"{hand}_j{i}" for i in range(j)) for hand in hands),
         region_names=tuple(tuple(f"{hand}_r{i}" for i in range(r)) for hand in hands),
         T_world_object=T_world_object,
+        object_yaw=rng.uniform(0, 2 * np.pi, n),
         seed_index=np.arange(n, dtype=np.int64) * 3 + 1,
         T_object_wrist_pregrasp=_transforms(rng, (n, h), 0.1),
         q_pregrasp=rng.uniform(0, 1, (n, h, j)),

@@ -76,6 +76,12 @@ def test_random_init_respects_table(apple, xhand) -> None:  # type: ignore[no-un
     ]
     # Approach directions are reflected above the table: the palm never starts below the centre.
     assert (palm[:, 2] >= p.centre[2] - 1e-9).all()
+    # The forearm (wrist +z) never points into the table, and the palm still faces the object.
+    T = hs.T_object_wrist
+    assert (T[:, 2, 2] >= -1e-6).all()
+    to_centre = p.centre - palm
+    cos = (T[:, :3, 1] * to_centre).sum(-1) / to_centre.norm(dim=-1)
+    assert (cos > 0.99).all()
 
 
 def test_bimanual_init_opposite_sides(apple, xhand, xhand_left) -> None:  # type: ignore[no-untyped-def]

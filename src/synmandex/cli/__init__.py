@@ -23,7 +23,19 @@ def _version_callback(value: bool) -> None:
 
 def build_app() -> typer.Typer:
     """Assemble the CLI from the per-stage command modules."""
-    from synmandex.cli import arm, dataset, doctor, grasp, hands, human, objects, prior, retarget, sim
+    from synmandex.cli import (
+        arm,
+        dataset,
+        doctor,
+        generate,
+        grasp,
+        hands,
+        human,
+        objects,
+        prior,
+        retarget,
+        sim,
+    )
 
     app = typer.Typer(
         name="synmandex",
@@ -50,6 +62,7 @@ def build_app() -> typer.Typer:
     grasp.register(app)
     retarget.register(app)
     arm.register(app)
+    generate.register(app)
     dataset.register(app)
     return app
 

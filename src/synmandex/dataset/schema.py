@@ -7,7 +7,9 @@ simulation and T control steps over all of them (trajectories are stored ragged:
 covers steps ``traj_offsets[k]:traj_offsets[k + 1]``).
 
 Frames: ``T_object_*`` are in the object frame; ``T_world_object`` places the object on the
-table of the run's layout (world frame, z up, metres). Joint angles in radians, in the hand's
+table of the run's layout (world frame, z up, metres); candidate i's arm IK and rollout
+used that pose turned by ``object_yaw[i]`` about the world z axis through the object's
+origin (:meth:`ObjectEntry.T_world_object_of`). Joint angles in radians, in the hand's
 ``joint_names`` order.
 
 ``first_failed`` names the first gate a candidate failed (:data:`FAILURE_LABELS`), or is
@@ -58,7 +60,8 @@ class ObjectEntry:
         hands: hand names, e.g. ``("xhand_right", "xhand_left")``.
         joint_names: per hand, its J joint names.
         region_names: per hand, its R contact-region names.
-        T_world_object: (4, 4) the object's pose on the table.
+        T_world_object: (4, 4) the object's resting pose on the table.
+        object_yaw: (N,) float64 heading (rad) of candidate i's object about world z.
         seed_index: (N,) int64 index of each candidate's seed in the run's seed sequence.
         T_object_wrist_pregrasp, q_pregrasp: (N, H, 4, 4), (N, H, J) the open pre-grasp that
             started the force-closure optimisation (retargeted human or random).
@@ -89,6 +92,7 @@ class ObjectEntry:
     joint_names: tuple[tuple[str, ...], ...]
     region_names: tuple[tuple[str, ...], ...]
     T_world_object: np.ndarray
+    object_yaw: np.ndarray
     seed_index: np.ndarray
     T_object_wrist_pregrasp: np.ndarray
     q_pregrasp: np.ndarray
@@ -119,6 +123,15 @@ class ObjectEntry:
     def admitted(self) -> np.ndarray:
         """(N,) bool: passed every gate."""
         return np.asarray(self.first_failed == "", dtype=bool)
+
+    def T_world_object_of(self, i: int) -> np.ndarray:
+        """(4, 4) candidate ``i``'s object pose in its rollout (``T_world_object`` turned by
+        ``object_yaw[i]`` about world z through the object's origin)."""
+        c, s = float(np.cos(self.object_yaw[i])), float(np.sin(self.object_yaw[i]))
+        Rz = np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+        out = Rz @ self.T_world_object
+        out[:3, 3] = self.T_world_object[:3, 3]
+        return np.asarray(out)
 
     def trajectory(self, k: int) -> dict[str, np.ndarray]:
         """Rollout ``k``'s step arrays (``t``, ``q_arm``, ``q_hand``, ``object_pose7``)."""
@@ -160,6 +173,7 @@ def check_entry(e: ObjectEntry) -> None:
     r = len(e.region_names[0])
     _shape("T_world_object", e.T_world_object, (4, 4))
     _shape("seed_index", e.seed_index, (n,))
+    _shape("object_yaw", e.object_yaw, (n,))
     for name in ("T_object_wrist_pregrasp", "T_object_wrist_grasp"):
         _shape(name, getattr(e, name), (n, h, 4, 4))
     for name in ("q_pregrasp", "q_grasp", "q_squeeze"):
@@ -194,8 +208,8 @@ def check_entry(e: ObjectEntry) -> None:
     _shape("traj_object_pose7", e.traj_object_pose7, (steps, 7))
     _shape("traj_phases", e.traj_phases, (k, len(PHASES), 2))
     for name in (
-        "T_world_object", "T_object_wrist_pregrasp", "q_pregrasp", "T_object_wrist_grasp", "q_grasp",
-        "q_squeeze", "traj_t", "traj_q_arm", "traj_q_hand", "traj_object_pose7",
+        "T_world_object", "object_yaw", "T_object_wrist_pregrasp", "q_pregrasp", "T_object_wrist_grasp",
+        "q_grasp", "q_squeeze", "traj_t", "traj_q_arm", "traj_q_hand", "traj_object_pose7",
     ):  # fmt: skip
         if not np.isfinite(getattr(e, name)).all():
             raise NonFiniteError(f"ObjectEntry {e.name!r}: {name} holds NaN or inf")

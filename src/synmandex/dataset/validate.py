@@ -16,8 +16,8 @@ __all__ = ["dataset_info", "entry_problems", "validate_dataset"]
 
 #: dtype kinds the schema asks for: f float, i signed integer, b bool.
 _KINDS = {
-    "T_world_object": "f", "seed_index": "i", "T_object_wrist_pregrasp": "f", "q_pregrasp": "f",
-    "T_object_wrist_grasp": "f", "q_grasp": "f", "q_squeeze": "f", "contact_links": "b",
+    "T_world_object": "f", "object_yaw": "f", "seed_index": "i", "T_object_wrist_pregrasp": "f",
+    "q_pregrasp": "f", "T_object_wrist_grasp": "f", "q_grasp": "f", "q_squeeze": "f", "contact_links": "b",
     "contact_points": "f", "contact_normals": "f", "traj_candidate": "i", "traj_offsets": "i",
     "traj_t": "f", "traj_q_arm": "f", "traj_q_hand": "f", "traj_object_pose7": "f", "traj_phases": "i",
 }  # fmt: skip

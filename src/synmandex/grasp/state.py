@@ -133,7 +133,9 @@ def random_init(problem: GraspProblem, batch_size: int, generator: torch.Generat
     with the palm normal along ``-d``.
 
     For two hands the second hand starts on the opposite side (its direction is the first's
-    negated, jittered). With a table, directions below the table plane are reflected above.
+    negated, jittered). With a table, directions below the table plane are reflected above
+    and the roll about the approach axis is turned half a turn where the forearm (the
+    wrist's +z) would point into the table.
 
     Args:
         problem: the grasp problem.
@@ -167,6 +169,14 @@ def random_init(problem: GraspProblem, batch_size: int, generator: torch.Generat
         )
         palm_axis = torch.tensor(_palm_normal(hand), dtype=dt)
         R = _rotation_facing(d, roll, palm_axis)  # (B, 3, 3)
+        if problem.table is not None:
+            # Turn the hand half a turn about its approach axis where its forearm (the wrist's
+            # +z, from the fingers back to the wrist) would point into the table: an arm
+            # carries the hand from above.
+            n_t = torch.tensor(problem.table.normal, dtype=dt)
+            down = (R[:, :, 2] @ n_t) < 0
+            roll = torch.where(down, roll + math.pi, roll)
+            R = _rotation_facing(d, roll, palm_axis)
         q0 = hand.q_open.to(dt).expand(B, -1)
         span = (hand.upper - hand.lower).to(dt) * hand.closing_direction.to(dt).clamp(-1, 1)
         q = q0 + cfg.joint_jitter * torch.rand(B, hand.num_joints, generator=generator, dtype=dt) * span

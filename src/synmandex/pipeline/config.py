@@ -1,0 +1,106 @@
+"""Settings of ``synmandex generate``: one validated config, hashed into every entry's provenance."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from typing import Literal
+
+from synmandex.arm.config import ArmConfig, default_layout
+from synmandex.config import Config
+from synmandex.errors import ConfigError
+from synmandex.grasp.config import GraspConfig
+from synmandex.retarget.solve import RetargetConfig
+from synmandex.sim.config import SimConfig
+
+MODES = ("bimanual", "right", "left")
+PRIORS = ("human", "random", "retarget-only")
+
+
+@dataclasses.dataclass(frozen=True)
+class ProposalConfig(Config):
+    """Human pre-grasp proposals from the object-conditioned prior (``prior sample``).
+
+    ``checkpoint`` ``None`` is the shipped prior; ``ddim_steps`` and ``project_steps`` are
+    those of ``synmandex prior sample``. A single-hand mode keeps the rows of its side and
+    draws again (at most ``max_draws`` times) until it has ``seeds`` of them.
+    """
+
+    checkpoint: str | None = None
+    ddim_steps: int = 20
+    project_steps: int = 40
+    max_draws: int = 4
+
+    def __post_init__(self) -> None:
+        for name in ("ddim_steps", "max_draws"):
+            if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
+                raise ConfigError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if not (isinstance(self.project_steps, int) and self.project_steps >= 0):
+            raise ConfigError(f"project_steps must be an integer >= 0, got {self.project_steps!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class GenerateConfig(Config):
+    """One generation run (paper Algorithm 1).
+
+    Per object: ``seeds`` proposals from ``prior`` (``human``: the diffusion prior, retargeted
+    with GeoRT; ``random``: the optimisation-only initialiser; ``retarget-only``: human
+    proposals retargeted and closed to contact, without force-closure optimisation), grounding
+    by the force-closure optimiser with the table plane of the layout (``table``), the grasp
+    gates (penetration, contact, FC), the floating-hand six-direction validation
+    (``stable``), arm IK and the 36-DoF lift rollout. Before IK each candidate's object
+    heading on the table is the best of ``placement_yaws`` headings for the arms (1: keep
+    the object's default heading). ``hand`` is a hand family: the run uses
+    ``{hand}_right`` and/or ``{hand}_left`` as ``mode`` asks. ``seed`` and the object's name
+    give every random draw (:func:`object_seed`), so an object's entry does not depend on
+    which other objects run or in which order.
+    """
+
+    mode: Literal["bimanual", "right", "left"] = "bimanual"
+    hand: str = "xhand"
+    prior: Literal["human", "random", "retarget-only"] = "human"
+    seeds: int = 240
+    seed: int = 0
+    table: bool = True
+    placement_yaws: int = 12
+    proposals: ProposalConfig = dataclasses.field(default_factory=ProposalConfig)
+    retarget: RetargetConfig = dataclasses.field(default_factory=RetargetConfig)
+    grasp: GraspConfig = dataclasses.field(default_factory=GraspConfig)
+    sim: SimConfig = dataclasses.field(default_factory=SimConfig)
+    arm: ArmConfig | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ConfigError(f"mode must be one of {MODES}, got {self.mode!r}")
+        if self.prior not in PRIORS:
+            raise ConfigError(f"prior must be one of {PRIORS}, got {self.prior!r}")
+        if not (isinstance(self.placement_yaws, int) and self.placement_yaws >= 1):
+            raise ConfigError(f"placement_yaws must be an integer >= 1, got {self.placement_yaws!r}")
+        if not (isinstance(self.seeds, int) and self.seeds >= 1):
+            raise ConfigError(f"seeds must be an integer >= 1, got {self.seeds!r}")
+        if self.arm is not None and self.arm.layout.name != self.mode:
+            raise ConfigError(
+                f"arm.layout is {self.arm.layout.name!r} but mode is {self.mode!r}; leave arm unset "
+                "for the mode's default layout"
+            )
+
+    @property
+    def hand_names(self) -> tuple[str, ...]:
+        """The run's hands, in the order of every ``(.., H, ..)`` axis: right first."""
+        sides = ("right", "left") if self.mode == "bimanual" else (self.mode,)
+        return tuple(f"{self.hand}_{s}" for s in sides)
+
+    @property
+    def arm_config(self) -> ArmConfig:
+        """``arm``, or the arm defaults with the mode's built-in layout."""
+        return self.arm if self.arm is not None else ArmConfig(layout=default_layout(self.mode))
+
+    def config_hash(self) -> str:
+        """16 hex digits of the SHA-256 of the canonical JSON (provenance, resume checks)."""
+        return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+
+
+def object_seed(seed: int, name: str) -> int:
+    """The RNG seed of one object: a hash of the run seed and the object's name."""
+    digest = hashlib.sha256(f"{seed}:{name}".encode()).digest()
+    return int.from_bytes(digest[:8], "little") & ((1 << 63) - 1)

@@ -1,0 +1,580 @@
+"""The admission funnel of one object (paper Algorithm 1, eq. admission).
+
+:func:`generate_object` runs every stage on ``seeds`` candidates of one object and returns an
+:class:`~synmandex.dataset.schema.ObjectEntry` holding all of them, admitted or not:
+
+1. **proposals**: human pre-grasps from the diffusion prior (``prior sample``), or the random
+   initialiser (optimisation only);
+2. **retargeted**: GeoRT retargeting to open robot pre-grasps (object frame); a pre-grasp
+   whose open hand collides with itself, or a side the prior did not draw, fails ``retarget``;
+3. **grounded**: force-closure optimisation with the layout's table plane (or, for
+   ``retarget-only``, closing the fingers to contact), then the gates in the order
+   penetration, contact, FC;
+4. **stable**: the floating-hand MuJoCo six-direction validation;
+5. **ik_valid**: the object's heading on the table chosen per candidate for the arms
+   (:func:`placement_yaws`), GeoRT-IK of the arms and collision-checked approach and lift
+   paths;
+6. **lift_admitted**: the 36-DoF grasp-and-lift rollout lifts the object 0.1 m and holds it.
+
+A candidate stops at the first gate it fails; ``first_failed`` and ``reason`` say which and
+why, metrics of later stages are NaN. Every random draw comes from
+:func:`~synmandex.pipeline.config.object_seed`, so an object's entry depends only on the
+config and the object.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import re
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+
+from synmandex.dataset.schema import PHASES, ObjectEntry, check_entry
+from synmandex.pipeline.config import GenerateConfig, object_seed
+
+if TYPE_CHECKING:
+    from synmandex.arm.rollout import RolloutPlan, RolloutResult
+    from synmandex.grasp.problem import GraspProblem, TablePlane
+    from synmandex.grasp.state import GraspState
+    from synmandex.hands.model import HandModel
+    from synmandex.human.prior.model import PriorModel
+    from synmandex.objects import PreparedObject
+    from synmandex.retarget.geort import GeoRTMap
+
+#: ``progress(stage, done, total)``: called as stages start and advance.
+Progress = Callable[[str, int, int], None]
+
+
+def entry_name(source: str) -> str:
+    """The store key of an object source: ``mug/7`` -> ``mug-7``, ``dir/teapot.obj`` -> ``teapot``."""
+    p = Path(source)
+    base = p.stem if p.suffix else source
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", base).strip("-.") or "object"
+
+
+@functools.lru_cache(maxsize=4)
+def _hands(names: tuple[str, ...]) -> tuple[HandModel, ...]:
+    from synmandex.hands import get_hand
+
+    return tuple(get_hand(n) for n in names)
+
+
+@functools.lru_cache(maxsize=4)
+def _geort(names: tuple[str, ...]) -> tuple[GeoRTMap, ...]:
+    from synmandex.retarget.geort import load_shipped_geort
+
+    return tuple(load_shipped_geort(h) for h in _hands(names))
+
+
+@functools.lru_cache(maxsize=2)
+def _prior(checkpoint: str | None) -> PriorModel:
+    from synmandex.human.prior.dataset import default_checkpoint
+    from synmandex.human.prior.model import load_checkpoint
+
+    return load_checkpoint(checkpoint if checkpoint is not None else default_checkpoint(), device="cpu")
+
+
+def table_plane(T_world_object: np.ndarray, table_height: float) -> TablePlane:
+    """The table top ``z = table_height`` (world) as a plane in the object frame."""
+    from synmandex.grasp.problem import TablePlane
+
+    R, t = T_world_object[:3, :3], T_world_object[:3, 3]
+    n = R.T @ np.array([0.0, 0.0, 1.0])
+    p = R.T @ (np.array([0.0, 0.0, table_height]) - t)
+    return TablePlane(normal=(float(n[0]), float(n[1]), float(n[2])), offset=float(n @ p))
+
+
+@dataclasses.dataclass
+class _Candidates:
+    """Mutable per-candidate arrays while the funnel runs (N candidates, H hands)."""
+
+    T_pre: np.ndarray  # (N, H, 4, 4)
+    q_pre: np.ndarray  # (N, H, J)
+    first_failed: list[str]
+    reason: list[str]
+    metrics: dict[str, np.ndarray]
+    yaw: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        if self.yaw.shape != (len(self.first_failed),):
+            self.yaw = np.zeros(len(self.first_failed))
+
+    def alive(self) -> np.ndarray:
+        return np.array([f == "" for f in self.first_failed], dtype=bool)
+
+    def fail(self, i: int, label: str, why: str) -> None:
+        if self.first_failed[i] == "":
+            self.first_failed[i], self.reason[i] = label, why
+
+    def metric(self, key: str) -> np.ndarray:
+        n = len(self.first_failed)
+        return self.metrics.setdefault(key, np.full(n, np.nan))
+
+
+def _human_proposals(
+    obj: PreparedObject, cfg: GenerateConfig, hands: Sequence[HandModel], gen: torch.Generator
+) -> tuple[_Candidates, dict[str, float]]:
+    """Sample the prior, retarget, and keep ``cfg.seeds`` rows (or pairs) of the run's hands."""
+    from synmandex.human.prior.pregrasp import ProjectConfig, sample_pregrasps
+    from synmandex.retarget.pregrasps import retarget_grasp_set, seed_rows
+
+    N, H = cfg.seeds, len(hands)
+    names = tuple(h.name for h in hands)
+    maps = _geort(names)
+    model = _prior(cfg.proposals.checkpoint)
+    pc = cfg.proposals
+    T_rows: list[np.ndarray] = []
+    q_rows: list[np.ndarray] = []
+    self_d: list[np.ndarray] = []
+    tip_err: list[np.ndarray] = []
+    seconds = {"prior": 0.0, "retarget": 0.0}
+    for _ in range(pc.max_draws):
+        t0 = time.perf_counter()
+        sample = sample_pregrasps(
+            model, obj, N, gen, bimanual=H == 2, num_steps=pc.ddim_steps,
+            project=ProjectConfig(steps=pc.project_steps),
+        )  # fmt: skip
+        t1 = time.perf_counter()
+        sides = {h.side for h in hands}
+        if not any(s in sides for s in sample.grasps.side):
+            seconds["prior"] += t1 - t0
+            continue
+        pre = retarget_grasp_set(
+            sample.grasps,
+            {h.side: (h, m) for h, m in zip(hands, maps, strict=True)},
+            cfg.retarget,
+        )
+        rows = seed_rows(pre, names)  # (k, H)
+        T_rows.append(pre.T_object_wrist[rows])
+        q_rows.append(pre.q[rows])
+        self_d.append(pre.self_distance_open_m[rows].min(axis=1))
+        tip_err.append(pre.fingertip_err_m[rows].mean(axis=1))
+        seconds["prior"] += t1 - t0
+        seconds["retarget"] += time.perf_counter() - t1
+        if sum(len(t) for t in T_rows) >= N:
+            break
+    got = sum(len(t) for t in T_rows)
+    T_pre = np.tile(np.eye(4), (N, H, 1, 1))
+    q_pre = np.tile(np.stack([h.q_open.double().numpy() for h in hands]), (N, 1, 1))
+    sd, te = np.full(N, np.nan), np.full(N, np.nan)
+    if got:
+        k = min(got, N)
+        T_pre[:k] = np.concatenate(T_rows)[:k]
+        q_pre[:k] = np.concatenate(q_rows)[:k]
+        sd[:k] = np.concatenate(self_d)[:k]
+        te[:k] = np.concatenate(tip_err)[:k]
+    c = _Candidates(T_pre, q_pre, [""] * N, [""] * N, {})
+    c.metric("retarget_fingertip_err_mm")[:] = te * 1000.0
+    c.metric("retarget_self_distance_mm")[:] = sd * 1000.0
+    what = "pairs" if H == 2 else f"{hands[0].side}-hand grasps"
+    for i in range(N):
+        if i >= got:
+            c.fail(i, "retarget", f"the prior drew {got} {what} in {pc.max_draws} draws of {N}")
+        elif not (np.isfinite(T_pre[i]).all() and np.isfinite(q_pre[i]).all()):
+            c.fail(i, "retarget", "the retargeted pre-grasp is not finite")
+        elif sd[i] < 0:
+            c.fail(i, "retarget", f"the open pre-grasp collides with itself ({sd[i] * 1000:.1f} mm)")
+    return c, seconds
+
+
+def _random_proposals(problem: GraspProblem, N: int, gen: torch.Generator) -> _Candidates:
+    from synmandex.grasp.state import random_init
+
+    s = random_init(problem, N, gen)
+    T = np.stack([h.T_object_wrist.detach().double().cpu().numpy() for h in s.hands], axis=1)
+    q = np.stack([h.q.detach().double().cpu().numpy() for h in s.hands], axis=1)
+    return _Candidates(T, q, [""] * N, [""] * N, {})
+
+
+def _state(problem: GraspProblem, T: np.ndarray, q: np.ndarray) -> GraspState:
+    from synmandex.grasp.state import state_from_poses
+
+    H = T.shape[1]
+    return state_from_poses(
+        problem, [torch.as_tensor(T[:, h]) for h in range(H)], [torch.as_tensor(q[:, h]) for h in range(H)]
+    )
+
+
+def _ground(
+    problem: GraspProblem, c: _Candidates, cfg: GenerateConfig, progress: Progress | None
+) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray], float]:
+    """Optimise (or close) the live candidates and apply the grasp gates.
+
+    Returns the grasp poses (N, H, 4, 4), joints (N, H, J), contact arrays and seconds.
+    """
+    from synmandex.grasp.evaluate import evaluate_grasps
+    from synmandex.grasp.optimize import optimize
+
+    t0 = time.perf_counter()
+    N, H, _ = c.q_pre.shape
+    R = problem.regions[0].table.shape[0]
+    T_g, q_g = c.T_pre.copy(), c.q_pre.copy()
+    contacts = {
+        "contact_links": np.zeros((N, H, R), dtype=bool),
+        "contact_points": np.zeros((N, H, R, 3)),
+        "contact_normals": np.zeros((N, H, R, 3)),
+    }
+    live = np.flatnonzero(c.alive())
+    if live.size == 0:
+        return T_g, q_g, contacts, time.perf_counter() - t0
+    init = _state(problem, c.T_pre[live], c.q_pre[live])
+    if cfg.prior == "retarget-only":
+        from synmandex.retarget.baselines import close_to_contact
+
+        state = close_to_contact(problem, init)
+        energy: dict[str, np.ndarray] = {}
+    else:
+        n_it = problem.config.optimizer.iterations
+        res = optimize(
+            problem, init, progress=None if progress is None else lambda i, _n: progress("grasp", i, n_it)
+        )
+        state = res.state
+        energy = {
+            f"energy_{f.name}": getattr(res.energy, f.name).detach().double().cpu().numpy()
+            for f in dataclasses.fields(res.energy)
+        }
+    ev = evaluate_grasps(problem, state)
+    for h, hs in enumerate(state.hands):
+        T_g[live, h] = hs.T_object_wrist.detach().double().cpu().numpy()
+        q_g[live, h] = hs.q.detach().double().cpu().numpy()
+    Rk = ev.contact_links.shape[2]
+    contacts["contact_links"][live, :, :Rk] = ev.contact_links
+    contacts["contact_points"][live, :, :Rk] = ev.contact_points
+    contacts["contact_normals"][live, :, :Rk] = ev.contact_normals
+    for key in (
+        "g1",
+        "pen_mm",
+        "pen_hand_in_object_mm",
+        "pen_object_in_hand_mm",
+        "pen_self_mm",
+        "pen_hand_hand_mm",
+    ):
+        c.metric(key)[live] = np.asarray(getattr(ev, key), dtype=np.float64)
+    c.metric("n_contact_links")[live] = ev.n_contact_links
+    for key, v in energy.items():
+        c.metric(key)[live] = v
+    gates = problem.config.gates
+    for k, i in enumerate(live):
+        if not ev.gate_pen[k]:
+            c.fail(
+                int(i), "penetration", f"penetration {ev.pen_mm[k]:.2f} mm > {gates.max_penetration_mm} mm"
+            )
+        elif not ev.gate_contact[k]:
+            c.fail(
+                int(i),
+                "contact",
+                f"{int(ev.n_contact_links[k])} links in contact < {gates.min_contact_links}",
+            )
+        elif not ev.gate_fc[k]:
+            c.fail(int(i), "fc", f"no force closure (Q_FC {ev.g1[k]:.2e} <= 0)")
+    return T_g, q_g, contacts, time.perf_counter() - t0
+
+
+def _stable(
+    source: str,
+    obj: PreparedObject,
+    hands: Sequence[HandModel],
+    T_world_object: np.ndarray,
+    T_g: np.ndarray,
+    q_g: np.ndarray,
+    c: _Candidates,
+    cfg: GenerateConfig,
+    workers: int,
+) -> tuple[np.ndarray, float]:
+    """Six-direction floating-hand validation of the grounded candidates; (N, H, J) squeeze."""
+    from synmandex.sim.evaluate import validate_records
+    from synmandex.sim.record import GraspRecord, SimObject, derive_hand_grasp
+
+    t0 = time.perf_counter()
+    q_sq = q_g.copy()
+    live = np.flatnonzero(c.alive())
+    records = []
+    for i in live:
+        hg = tuple(
+            derive_hand_grasp(hand, T_world_object @ T_g[i, h], q_g[i, h]) for h, hand in enumerate(hands)
+        )
+        for h, g in enumerate(hg):
+            q_sq[i, h] = g.q_squeeze
+        records.append(GraspRecord(source, T_world_object, hg, source=f"{source}#{i}"))
+    if records:
+        verdicts = validate_records(
+            records, "six-dir", cfg.sim, workers=workers, objects={source: SimObject.from_prepared(obj)}
+        )
+        disp, rot = c.metric("six_dir_displacement_mm"), c.metric("six_dir_rotation_deg")
+        for i, v in zip(live, verdicts, strict=True):
+            disp[i], rot[i] = v.displacement_m * 1000.0, v.rotation_deg
+            if not v.passed:
+                c.fail(
+                    int(i), "stable",
+                    f"six-dir: the object moved {v.displacement_m * 1000:.1f} mm / {v.rotation_deg:.1f} deg "
+                    f"under {v.failed_phase}",
+                )  # fmt: skip
+    return q_sq, time.perf_counter() - t0
+
+
+def yaw_about_object(T_world_object: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """``(K, 4, 4)`` object poses turned by ``yaw (K,)`` about the world z axis through the
+    object's origin (the same resting pose on the table, another heading)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    Rz = np.zeros((yaw.shape[0], 4, 4))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1] = c, -s, s, c
+    Rz[:, 2, 2] = Rz[:, 3, 3] = 1.0
+    out = np.einsum("kij,jl->kil", Rz, T_world_object)
+    out[:, :3, 3] = T_world_object[:3, 3]
+    return np.asarray(out)
+
+
+def placement_yaws(
+    arms: Sequence[Any],
+    order: Sequence[int],
+    T_world_object: np.ndarray,
+    T_object_wrist: np.ndarray,
+    n_yaws: int,
+) -> np.ndarray:
+    """The object heading per candidate that suits the arms best: (N,) yaw in [0, 2 pi).
+
+    Each of ``n_yaws`` headings about the table normal is scored per candidate: 10 for every
+    arm whose wrist pose has a closed-form UR5e solution inside the joint limits, plus the
+    cosine between the wrist's +z axis (from the fingers back to the wrist, along the
+    forearm) and the direction to that arm's shoulder. The best heading wins (ties: the
+    smallest yaw). Only the object's heading on the table changes; the grasp relative to
+    the object does not.
+
+    Args:
+        arms: the layout's :class:`~synmandex.arm.robot.ArmHand` list; ``order[k]`` is the
+            hand index of arm k in ``T_object_wrist (N, H, 4, 4)``.
+    """
+    N = T_object_wrist.shape[0]
+    yaws = 2 * np.pi * np.arange(n_yaws) / n_yaws
+    T_wo = yaw_about_object(T_world_object, yaws)  # (K, 4, 4)
+    score = np.zeros((N, n_yaws))
+    for a, h in zip(arms, order, strict=True):
+        W = np.einsum("kij,njl->nkil", T_wo, T_object_wrist[:, h]).reshape(-1, 4, 4)  # (N*K, 4, 4)
+        ik = a.analytic_ik(torch.as_tensor(W))
+        inside = ((ik.q >= a.lower) & (ik.q <= a.upper)).all(-1) & ik.valid  # (N*K, 8)
+        shoulder = a.T_world_base[:3, 3] + np.array([0.0, 0.0, a.spec.d[0]])
+        to_sh = shoulder - W[:, :3, 3]
+        to_sh /= np.linalg.norm(to_sh, axis=-1, keepdims=True)
+        cos = np.einsum("bi,bi->b", W[:, :3, 2], to_sh)
+        score += (10.0 * inside.any(-1).numpy() + cos).reshape(N, n_yaws)
+    return np.asarray(yaws[np.argmax(score, axis=1)], dtype=np.float64)
+
+
+def _arm(
+    obj: PreparedObject,
+    hands: Sequence[HandModel],
+    T_world_object: np.ndarray,
+    T_g: np.ndarray,
+    q_g: np.ndarray,
+    c: _Candidates,
+    cfg: GenerateConfig,
+    gen: torch.Generator,
+    workers: int,
+) -> tuple[list[tuple[int, RolloutResult]], float, float]:
+    """IK and lift rollouts of the stable candidates; (candidate, result) of every simulated one."""
+    from synmandex.arm.robot import build_arms
+    from synmandex.arm.rollout import plan_rollouts
+
+    acfg = cfg.arm_config
+    arms = build_arms(acfg.layout)
+    names = [h.name for h in hands]
+    order = [names.index(a.hand.name) for a in arms]
+    live = np.flatnonzero(c.alive())
+    if live.size == 0:
+        return [], 0.0, 0.0
+    t0 = time.perf_counter()
+    yaw = np.zeros(live.size)
+    if cfg.placement_yaws > 1:
+        yaw = placement_yaws(arms, order, T_world_object, T_g[live], cfg.placement_yaws)
+    c.yaw[live] = yaw
+    T_wo = yaw_about_object(T_world_object, yaw)  # (k, 4, 4)
+    T_w = [np.einsum("bij,bjk->bik", T_wo, T_g[live, k]) for k in order]
+    q_h = [q_g[live, k] for k in order]
+    plan = plan_rollouts(arms, T_w, q_h, T_wo, obj.sdf, acfg, gen)
+    ik = plan.ik_grasp
+    pos = torch.stack([a.wrist_pos_err_m for a in ik.arms]).amax(0).double().numpy()
+    rot = torch.stack([a.wrist_rot_err_deg for a in ik.arms]).amax(0).double().numpy()
+    c.metric("ik_wrist_err_mm")[live] = pos * 1000.0
+    c.metric("ik_wrist_err_deg")[live] = rot
+    t1 = time.perf_counter()
+    results = _execute(plan, arms, obj, acfg, workers)
+    t2 = time.perf_counter()
+    out = []
+    lift, rise = c.metric("lift_m"), c.metric("final_rise_m")
+    for k, (i, r) in enumerate(zip(live, results, strict=True)):
+        if r.t.shape[0]:
+            out.append((int(i), _reorder(r, order)))
+            lift[i], rise[i] = r.lift_m, r.final_rise_m
+        if not r.success:
+            c.fail(int(i), r.label, _why(r, pos[k], rot[k], acfg.rollout.lift_threshold_m))
+    return out, t1 - t0, t2 - t1
+
+
+def _execute(
+    plan: RolloutPlan, arms: Sequence[Any], obj: PreparedObject, acfg: Any, workers: int
+) -> list[RolloutResult]:
+    """Every rollout of ``plan`` in order (the arm stage's batched runner when it has one)."""
+    import synmandex.arm as arm_stage
+
+    runner = getattr(arm_stage, "execute_rollouts", None)
+    if runner is not None:
+        return list(runner(plan, arms, acfg.layout, obj, acfg, workers=workers))
+    from synmandex.arm.rollout import execute_rollout
+    from synmandex.arm.scene import ArmScene, arm_scene_xml
+
+    scene = ArmScene(arm_scene_xml(arms, acfg.layout, obj.convex_parts, obj.mass, acfg.rollout), arms)
+    return [execute_rollout(scene, plan, b, acfg) for b in range(plan.n)]
+
+
+def _reorder(r: RolloutResult, order: list[int]) -> RolloutResult:
+    """A result with its (T, H, ..) axes in the run's hand order instead of the layout's."""
+    inv = np.argsort(order)
+    return dataclasses.replace(r, q_arm=r.q_arm[:, inv], q_hand=r.q_hand[:, inv])
+
+
+def _why(r: RolloutResult, pos_m: float, rot_deg: float, threshold_m: float) -> str:
+    if r.label == "wrist_unreachable":
+        return f"IK rejected: wrist error {pos_m * 1000:.1f} mm / {rot_deg:.1f} deg, or keypoints or limits"
+    if r.label == "approach_collision":
+        return "the pre-grasp or the approach path hits the table or the object"
+    if r.label == "arm_collision":
+        return "an arm hits the table, the object or the other arm at the grasp or during the lift"
+    return f"rose {r.lift_m * 100:.1f} cm (need {threshold_m * 100:.0f} cm), or not held at the end"
+
+
+def generate_object(
+    source: str,
+    cfg: GenerateConfig,
+    workers: int = 1,
+    progress: Progress | None = None,
+    torch_threads: int = 1,
+) -> ObjectEntry:
+    """Run the funnel on ``cfg.seeds`` candidates of one object (module docstring).
+
+    Args:
+        source: a library name (``mug``, ``mug/7``) or a mesh path.
+        cfg: the run's settings.
+        workers: processes for the simulation stages (1: in this process).
+        progress: optional ``progress(stage, done, total)`` callback.
+        torch_threads: torch intra-op threads while this object runs (1 keeps results
+            independent of the machine's core count).
+    """
+    from synmandex import __version__
+    from synmandex.arm.handmade import table_pose
+    from synmandex.grasp.problem import build_grasp_problem
+    from synmandex.objects import prepare
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(torch_threads)
+    try:
+        t_start = time.perf_counter()
+        name = entry_name(source)
+        seed = object_seed(cfg.seed, name)
+        gen = torch.Generator().manual_seed(seed)
+        if progress:
+            progress("prepare", 0, 1)
+        obj = prepare(source)
+        hands = _hands(cfg.hand_names)
+        lay = cfg.arm_config.layout
+        T_wo = table_pose(obj.stable_poses[0].T_table_object, lay.table_height, lay.object_xy)
+        table = table_plane(T_wo, lay.table_height) if cfg.table else None
+        problem = build_grasp_problem(list(hands), obj, cfg.grasp, table=table)
+        seconds: dict[str, float] = {"prepare": time.perf_counter() - t_start}
+        if progress:
+            progress("proposals", 0, 1)
+        if cfg.prior == "random":
+            t0 = time.perf_counter()
+            c = _random_proposals(problem, cfg.seeds, gen)
+            seconds["proposals"] = time.perf_counter() - t0
+        else:
+            c, s = _human_proposals(obj, cfg, hands, gen)
+            seconds |= s
+        T_g, q_g, contacts, seconds["grasp"] = _ground(problem, c, cfg, progress)
+        if progress:
+            progress("stable", 0, 1)
+        q_sq, seconds["stable"] = _stable(source, obj, hands, T_wo, T_g, q_g, c, cfg, workers)
+        if progress:
+            progress("arm", 0, 1)
+        rolled, seconds["ik"], seconds["rollout"] = _arm(obj, hands, T_wo, T_g, q_g, c, cfg, gen, workers)
+        seconds["total"] = time.perf_counter() - t_start
+        entry = _entry(
+            name, source, hands, problem, T_wo, c, T_g, q_g, q_sq, contacts, rolled, cfg, seed, seconds
+        )
+        entry = dataclasses.replace(entry, provenance={**entry.provenance, "package_version": __version__})
+        check_entry(entry)
+        return entry
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _entry(
+    name: str,
+    source: str,
+    hands: Sequence[HandModel],
+    problem: GraspProblem,
+    T_wo: np.ndarray,
+    c: _Candidates,
+    T_g: np.ndarray,
+    q_g: np.ndarray,
+    q_sq: np.ndarray,
+    contacts: dict[str, np.ndarray],
+    rolled: list[tuple[int, RolloutResult]],
+    cfg: GenerateConfig,
+    seed: int,
+    seconds: dict[str, float],
+) -> ObjectEntry:
+    N, H, J = c.q_pre.shape
+    steps = [r.t.shape[0] for _, r in rolled]
+    offsets = np.concatenate([[0], np.cumsum(steps)]).astype(np.int64)
+
+    def cat(key: str, shape: tuple[int, ...]) -> np.ndarray:
+        if not rolled:
+            return np.zeros((0, *shape))
+        return np.concatenate([np.asarray(getattr(r, key), dtype=np.float64) for _, r in rolled])
+
+    phases = np.zeros((len(rolled), len(PHASES), 2), dtype=np.int64)
+    for k, (_, r) in enumerate(rolled):
+        for p, ph in enumerate(PHASES):
+            if ph in r.phases:
+                phases[k, p] = r.phases[ph]
+    return ObjectEntry(
+        name=name,
+        source=source,
+        hands=tuple(h.name for h in hands),
+        joint_names=tuple(tuple(h.joint_names) for h in hands),
+        region_names=tuple(tuple(r.names) for r in problem.regions),
+        T_world_object=np.asarray(T_wo, dtype=np.float64),
+        object_yaw=c.yaw,
+        seed_index=np.arange(N, dtype=np.int64),
+        T_object_wrist_pregrasp=c.T_pre,
+        q_pregrasp=c.q_pre,
+        T_object_wrist_grasp=T_g,
+        q_grasp=q_g,
+        q_squeeze=q_sq,
+        metrics={k: np.asarray(v, dtype=np.float64) for k, v in sorted(c.metrics.items())}
+        | {k: c.metric(k) for k in ("g1", "pen_mm", "n_contact_links")},
+        first_failed=np.array(c.first_failed, dtype=str),
+        reason=np.array(c.reason, dtype=str),
+        traj_candidate=np.array([i for i, _ in rolled], dtype=np.int64),
+        traj_offsets=offsets,
+        traj_t=cat("t", ()),
+        traj_q_arm=cat("q_arm", (H, 6)),
+        traj_q_hand=cat("q_hand", (H, J)),
+        traj_object_pose7=cat("object_pose7", (7,)),
+        traj_phases=phases,
+        provenance={
+            "prior": cfg.prior,
+            "mode": cfg.mode,
+            "config_hash": cfg.config_hash(),
+            "seed": cfg.seed,
+            "object_seed": seed,
+            "seconds": {k: round(v, 3) for k, v in seconds.items()},
+        },
+        **contacts,
+    )

@@ -1,0 +1,242 @@
+"""The generation job over many objects: scheduling, atomic commits, resume, report.
+
+:func:`generate` runs :func:`~synmandex.pipeline.funnel.generate_object` for every object
+that is not yet in ``RUN_DIR/dataset.zarr`` (``resume``), in this process, in a local process
+pool or as Ray tasks (``ray_address``), and commits each object's entry atomically as soon as
+it arrives. Entries are computed in the workers and written only by this process, so a killed
+run leaves whole objects or nothing. At the end it writes ``report.json`` (the admission
+funnel per object and overall) and ``report.html``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing as mp
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+from synmandex._io import atomic_write
+from synmandex.dataset.schema import FUNNEL_STAGES, ObjectEntry
+from synmandex.errors import AssetNotFoundError, ConfigError, DatasetError
+from synmandex.pipeline.config import GenerateConfig
+from synmandex.pipeline.funnel import Progress, entry_name, generate_object
+
+#: ``on_object(name, entry_or_None, done, total)``: called as each object is committed
+#: (``None`` for one skipped by ``resume``).
+OnObject = Callable[[str, ObjectEntry | None, int, int], None]
+
+
+@dataclasses.dataclass(frozen=True)
+class GenerateSummary:
+    """What a :func:`generate` call did."""
+
+    run_dir: Path
+    objects: tuple[str, ...]  # entry names, in the order given
+    generated: tuple[str, ...]  # computed by this call
+    skipped: tuple[str, ...]  # already committed (resume)
+    funnel: dict[str, int]  # over every object of the run
+    seconds: float
+    report_json: Path
+    report_html: Path | None
+
+    def line(self) -> str:
+        """The one-line summary the CLI prints."""
+        f = self.funnel
+        chain = " -> ".join(f"{k} {f[k]}" for k in FUNNEL_STAGES)
+        return (
+            f"generate: {len(self.objects)} objects ({len(self.generated)} run, "
+            f"{len(self.skipped)} resumed), "
+            f"{chain}; {self.seconds:.1f} s; report: {self.report_html or self.report_json}"
+        )
+
+
+def resolve_objects(specs: Sequence[str]) -> list[str]:
+    """Object sources from CLI arguments: library names (``mug``, ``mug/7``), mesh files, a
+    manifest ``.json`` (a list of sources, or ``{"objects": [...]}``), or comma-separated
+    lists of these. Duplicate entry names are rejected.
+
+    Raises:
+        AssetNotFoundError: a manifest that does not exist. DatasetError: a malformed manifest.
+        ConfigError: no objects, or two sources with the same entry name.
+    """
+    out: list[str] = []
+    for spec in specs:
+        for item in (s.strip() for s in spec.split(",")):
+            if not item:
+                continue
+            if item.endswith(".json"):
+                p = Path(item)
+                if not p.is_file():
+                    raise AssetNotFoundError(f"manifest {p} does not exist")
+                try:
+                    data = json.loads(p.read_text())
+                except json.JSONDecodeError as exc:
+                    raise DatasetError(f"manifest {p} is not JSON: {exc}") from exc
+                items = data.get("objects") if isinstance(data, dict) else data
+                if not isinstance(items, list) or not all(isinstance(x, str) for x in items):
+                    raise DatasetError(
+                        f"manifest {p}: expected a list of object names or {{'objects': [...]}}"
+                    )
+                base = p.parent
+                out += [str(base / x) if (base / x).suffix and (base / x).is_file() else x for x in items]
+            else:
+                out.append(item)
+    if not out:
+        raise ConfigError("no objects given: pass library names (mug,box), mesh files or a manifest.json")
+    seen: dict[str, str] = {}
+    for s in out:
+        n = entry_name(s)
+        if n in seen:
+            raise ConfigError(f"objects {seen[n]!r} and {s!r} share the entry name {n!r}; rename one")
+        seen[n] = s
+    return out
+
+
+def run_meta(cfg: GenerateConfig) -> dict[str, Any]:
+    """The run-level attributes of the store (checked on resume)."""
+    from synmandex import __version__
+
+    return {
+        "config": cfg.to_dict(),
+        "config_hash": cfg.config_hash(),
+        "mode": cfg.mode,
+        "prior": cfg.prior,
+        "hands": list(cfg.hand_names),
+        "package_version": __version__,
+    }
+
+
+def _task(source: str, cfg_json: str, workers: int) -> ObjectEntry:
+    """One object in a worker process (pool or Ray)."""
+    return generate_object(source, GenerateConfig.from_json(cfg_json), workers=workers)
+
+
+def generate(
+    objects: Sequence[str],
+    config: GenerateConfig,
+    out: str | Path,
+    resume: bool = False,
+    workers: int | None = None,
+    ray_address: str | None = None,
+    progress: Progress | None = None,
+    on_object: OnObject | None = None,
+    html: bool = True,
+) -> GenerateSummary:
+    """Generate the dataset of ``objects`` into ``out`` (module docstring).
+
+    Args:
+        objects: object sources (see :func:`resolve_objects`).
+        config: the run's settings.
+        out: the run folder (created).
+        resume: skip objects already committed; without it, a folder that already holds
+            entries is refused.
+        workers: processes (default: one per usable core). With several objects the objects
+            run in parallel, one process each; with one object its simulation stages use them.
+        ray_address: run objects as Ray tasks on this cluster (``"local"``: a local instance).
+        progress: per-stage callback for objects run in this process.
+        on_object: called as each object is committed or skipped.
+        html: also write ``report.html`` (renders).
+
+    Raises:
+        ConfigError: a run folder with entries and no ``resume``, or one written with other
+            settings. OptionalDependencyError: ``ray_address`` without the ``ray`` extra.
+    """
+    from synmandex.dataset import DatasetWriter
+    from synmandex.sim.evaluate import default_workers
+
+    t0 = time.perf_counter()
+    sources = resolve_objects(objects)
+    run_dir = Path(out)
+    names = [entry_name(s) for s in sources]
+    generated: list[str] = []
+    with DatasetWriter(run_dir, run_meta(config)) as writer:
+        finished = writer.finished()
+        if finished and not resume:
+            raise ConfigError(
+                f"{run_dir} already holds {len(finished)} objects ({', '.join(sorted(finished)[:5])}); "
+                "pass --resume to continue that run, or choose a new --out"
+            )
+        todo = [s for s, n in zip(sources, names, strict=True) if n not in finished]
+        skipped = tuple(n for n in names if n in finished)
+        total = len(sources)
+        done = 0
+        for n in skipped:
+            done += 1
+            if on_object:
+                on_object(n, None, done, total)
+        n_workers = default_workers() if workers is None else max(1, int(workers))
+        cfg_json = config.to_json()
+
+        def commit(entry: ObjectEntry) -> None:
+            nonlocal done
+            writer.write_object(entry)
+            generated.append(entry.name)
+            done += 1
+            if on_object:
+                on_object(entry.name, entry, done, total)
+
+        if ray_address is not None:
+            _run_ray(todo, cfg_json, ray_address, commit)
+        elif len(todo) <= 1 or n_workers == 1:
+            for s in todo:
+                commit(generate_object(s, config, workers=n_workers, progress=progress))
+        else:
+            ctx = mp.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=min(n_workers, len(todo)), mp_context=ctx) as pool:
+                pending: set[Future[ObjectEntry]] = {pool.submit(_task, s, cfg_json, 1) for s in todo}
+                while pending:
+                    ready, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in ready:
+                        commit(f.result())
+    seconds = time.perf_counter() - t0
+    report = write_report(run_dir, config, seconds)
+    html_path = None
+    if html:
+        from synmandex.dataset.report import write_report_html
+
+        html_path = write_report_html(run_dir)
+    return GenerateSummary(
+        run_dir=run_dir,
+        objects=tuple(names),
+        generated=tuple(generated),
+        skipped=skipped,
+        funnel=dict(report["funnel"]),
+        seconds=seconds,
+        report_json=run_dir / "report.json",
+        report_html=html_path,
+    )
+
+
+def _run_ray(todo: Sequence[str], cfg_json: str, address: str, commit: Callable[[ObjectEntry], None]) -> None:
+    from synmandex._optional import require
+
+    ray = require("ray", "ray", "running objects as Ray tasks (--ray)")
+    started = False
+    if not ray.is_initialized():
+        ray.init(
+            address=None if address == "local" else address, include_dashboard=False, log_to_driver=False
+        )
+        started = True
+    try:
+        remote = ray.remote(_task)
+        pending = [remote.remote(s, cfg_json, 1) for s in todo]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            commit(ray.get(ready[0]))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def write_report(run_dir: Path, config: GenerateConfig, seconds: float) -> dict[str, Any]:
+    """Write ``report.json`` from the stored entries (atomically); returns it."""
+    from synmandex.dataset import open_dataset
+    from synmandex.dataset.report import report_json
+
+    report = report_json(open_dataset(run_dir), seconds=round(seconds, 3), config=config.to_dict())
+    atomic_write(run_dir / "report.json", lambda p: p.write_text(json.dumps(report, indent=2) + "\n"))
+    return report
