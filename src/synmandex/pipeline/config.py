@@ -9,7 +9,7 @@ from typing import Literal
 from synmandex.arm.config import ArmConfig, default_layout
 from synmandex.config import Config
 from synmandex.errors import ConfigError
-from synmandex.grasp.config import GraspConfig
+from synmandex.grasp.config import EnergyConfig, GraspConfig
 from synmandex.retarget.solve import RetargetConfig
 from synmandex.sim.config import SimConfig
 
@@ -50,7 +50,9 @@ class GenerateConfig(Config):
     gates (penetration, contact, FC), the floating-hand six-direction validation
     (``stable``), arm IK and the 36-DoF lift rollout. Before IK each candidate's object
     heading on the table is the best of ``placement_yaws`` headings for the arms (1: keep
-    the object's default heading). ``hand`` is a hand family: the run uses
+    the object's default heading). The default grasp settings keep the hands
+    ``table_margin_m`` = 12 mm above the table, beyond the arm IK's 10 mm collision margin,
+    so that IK does not trade wrist accuracy for table clearance. ``hand`` is a hand family: the run uses
     ``{hand}_right`` and/or ``{hand}_left`` as ``mode`` asks. ``seed`` and the object's name
     give every random draw (:func:`object_seed`), so an object's entry does not depend on
     which other objects run or in which order.
@@ -65,7 +67,9 @@ class GenerateConfig(Config):
     placement_yaws: int = 12
     proposals: ProposalConfig = dataclasses.field(default_factory=ProposalConfig)
     retarget: RetargetConfig = dataclasses.field(default_factory=RetargetConfig)
-    grasp: GraspConfig = dataclasses.field(default_factory=GraspConfig)
+    grasp: GraspConfig = dataclasses.field(
+        default_factory=lambda: GraspConfig(energy=EnergyConfig(table_margin_m=0.012))
+    )
     sim: SimConfig = dataclasses.field(default_factory=SimConfig)
     arm: ArmConfig | None = None
 

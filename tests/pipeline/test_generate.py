@@ -1,0 +1,211 @@
+"""The generation job: object lists, config, placement headings, the funnel of one object,
+resume after SIGKILL, process pool and Ray giving the same dataset."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from synmandex.dataset import open_dataset, validate_dataset
+from synmandex.dataset.schema import FAILURE_STAGE, FUNNEL_STAGES, ObjectEntry, funnel_counts
+from synmandex.errors import AssetNotFoundError, ConfigError, DatasetError
+from synmandex.pipeline.config import GenerateConfig, object_seed
+from synmandex.pipeline.funnel import entry_name, generate_object, yaw_about_object
+from synmandex.pipeline.run import generate, resolve_objects
+
+
+def tiny(prior: str = "random", mode: str = "right", seeds: int = 6, iterations: int = 12) -> GenerateConfig:
+    cfg = GenerateConfig(mode=mode, prior=prior, seeds=seeds)  # type: ignore[arg-type]
+    g = cfg.grasp
+    return dataclasses.replace(
+        cfg, grasp=dataclasses.replace(g, optimizer=dataclasses.replace(g.optimizer, iterations=iterations))
+    )
+
+
+def test_entry_names() -> None:
+    assert entry_name("mug") == "mug"
+    assert entry_name("mug/7") == "mug-7"
+    assert entry_name("/data/my teapot.obj") == "my-teapot"
+
+
+def test_resolve_objects(tmp_path: Path) -> None:
+    m = tmp_path / "set.json"
+    m.write_text(json.dumps({"objects": ["mug", "box/3"]}))
+    assert resolve_objects(["apple,bowl", str(m)]) == ["apple", "bowl", "mug", "box/3"]
+    m.write_text(json.dumps(["teapot"]))
+    assert resolve_objects([str(m)]) == ["teapot"]
+    with pytest.raises(ConfigError, match="share the entry name"):
+        resolve_objects(["mug/7", "mug-7"])
+    with pytest.raises(ConfigError, match="no objects"):
+        resolve_objects([" , "])
+    with pytest.raises(AssetNotFoundError):
+        resolve_objects([str(tmp_path / "missing.json")])
+    m.write_text(json.dumps({"objects": [1, 2]}))
+    with pytest.raises(DatasetError, match="list of object names"):
+        resolve_objects([str(m)])
+
+
+def test_config_validates_and_round_trips() -> None:
+    cfg = tiny()
+    assert GenerateConfig.from_yaml(cfg.to_yaml()) == cfg
+    assert cfg.hand_names == ("xhand_right",)
+    assert GenerateConfig().hand_names == ("xhand_right", "xhand_left")
+    assert cfg.arm_config.layout.name == "right"
+    for bad in ({"mode": "both"}, {"prior": "mano"}, {"seeds": 0}, {"placement_yaws": 0}):
+        with pytest.raises(ConfigError):
+            dataclasses.replace(cfg, **bad)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="layout"):
+        dataclasses.replace(GenerateConfig(), arm=tiny().arm_config)
+    assert cfg.config_hash() != dataclasses.replace(cfg, seed=1).config_hash()
+    # An object's seed depends on the run seed and its name only.
+    assert object_seed(0, "mug") == object_seed(0, "mug") != object_seed(1, "mug") != object_seed(0, "box")
+
+
+def test_yaw_about_object_keeps_the_resting_pose() -> None:
+    rng = np.random.default_rng(0)
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.random(random_state=1).as_matrix()
+    T[:3, 3] = [0.55, 0.0, 0.75]
+    yaw = rng.uniform(0, 2 * np.pi, 5)
+    out = yaw_about_object(T, yaw)
+    assert np.allclose(out[:, :3, 3], T[:3, 3])  # same place
+    # The object's height above the table of every body point is unchanged (a turn about z).
+    p = rng.normal(size=(7, 3))
+    z0 = (T[:3, :3] @ p.T)[2]
+    for k in range(5):
+        assert np.allclose((out[k, :3, :3] @ p.T)[2], z0)
+        ang = np.arctan2(out[k, 1, 0], out[k, 0, 0]) - np.arctan2(T[1, 0], T[0, 0])
+        assert np.isclose(np.cos(ang), np.cos(yaw[k]))
+
+
+def _check_labels(e: ObjectEntry) -> None:
+    e.check()
+    f = funnel_counts(e.first_failed)
+    counts = [f[k] for k in FUNNEL_STAGES]
+    assert counts == sorted(counts, reverse=True)
+    assert f["proposals"] == e.n
+    pen, g1, links = e.metrics["pen_mm"], e.metrics["g1"], e.metrics["n_contact_links"]
+    for i, lab in enumerate(e.first_failed):
+        assert (lab == "") == (e.reason[i] == "")
+        if lab == "penetration":
+            assert pen[i] > 1.0
+        elif lab in FAILURE_STAGE and FUNNEL_STAGES.index(FAILURE_STAGE[lab]) > FUNNEL_STAGES.index(
+            "grounded"
+        ):
+            assert pen[i] <= 1.0
+            assert links[i] >= 3
+            assert g1[i] > 0
+        if lab == "fc":
+            assert g1[i] <= 0
+    # Every simulated rollout belongs to a candidate that reached the arms.
+    for k, i in enumerate(e.traj_candidate):
+        assert e.first_failed[i] in ("", "slip_or_object_loss", "arm_collision", "approach_collision")
+        tr = e.trajectory(k)
+        assert tr["t"].shape[0] == tr["q_arm"].shape[0] > 0
+    for i in np.flatnonzero(e.admitted):
+        assert i in e.traj_candidate
+
+
+@pytest.mark.slow
+def test_generate_object_human_prior_bimanual() -> None:
+    e = generate_object("box", tiny(prior="human", mode="bimanual", seeds=4, iterations=10))
+    assert e.hands == ("xhand_right", "xhand_left")
+    assert e.provenance["prior"] == "human"
+    assert np.isfinite(e.metrics["retarget_fingertip_err_mm"]).any()
+    _check_labels(e)
+
+
+def _entries(run: Path) -> dict[str, ObjectEntry]:
+    ds = open_dataset(run)
+    return {n: ds.entry(n) for n in ds.objects}
+
+
+def _same(a: ObjectEntry, b: ObjectEntry) -> None:
+    for f in dataclasses.fields(ObjectEntry):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if f.name == "provenance":
+            assert {k: v for k, v in x.items() if k != "seconds"} == {
+                k: v for k, v in y.items() if k != "seconds"
+            }
+        elif f.name == "metrics":
+            assert x.keys() == y.keys()
+            for k in x:
+                np.testing.assert_array_equal(x[k], y[k], err_msg=k)
+        elif isinstance(x, np.ndarray):
+            np.testing.assert_array_equal(x, y, err_msg=f.name)
+        else:
+            assert x == y, f.name
+
+
+@pytest.mark.slow
+def test_sigkill_then_resume_equals_an_uninterrupted_pooled_run(tmp_path: Path) -> None:
+    cfg = tiny()
+    objects = ["box", "apple"]
+    # Uninterrupted, two objects in a process pool of two.
+    full = tmp_path / "full"
+    s = generate(objects, cfg, full, workers=2, html=False)
+    assert s.generated
+    assert not s.skipped
+    assert not validate_dataset(full)
+    report = json.loads((full / "report.json").read_text())
+    assert report["funnel"] == s.funnel
+    assert report["funnel"]["proposals"] == 2 * cfg.seeds
+    for e in _entries(full).values():
+        _check_labels(e)
+    # The same job from the CLI in one process, killed once the first object is committed.
+    run = tmp_path / "killed"
+    cfg_file = tmp_path / "cfg.yaml"
+    cfg_file.write_text(cfg.to_yaml())
+    cmd = [
+        sys.executable, "-m", "synmandex", "generate", "--objects", ",".join(objects),
+        "--config", str(cfg_file), "--mode", cfg.mode, "--prior", cfg.prior, "--seeds", str(cfg.seeds),
+        "--iterations", "12",
+        "--workers", "1", "--no-html", "--out", str(run),
+    ]  # fmt: skip
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    objs = run / "dataset.zarr" / "objects"
+    deadline = time.time() + 600
+    while time.time() < deadline and proc.poll() is None:
+        if objs.is_dir() and any(not p.name.startswith(".") for p in objs.iterdir()):
+            break
+        time.sleep(0.2)
+    assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    first = {p.name for p in objs.iterdir() if not p.name.startswith(".")}
+    assert len(first) == 1
+    with pytest.raises(ConfigError, match="--resume"):
+        generate(objects, cfg, run, workers=1, html=False)
+    s2 = generate(objects, cfg, run, resume=True, workers=1, html=False)
+    assert set(s2.skipped) == first
+    assert len(s2.generated) == 1
+    a, b = _entries(full), _entries(run)
+    assert a.keys() == b.keys() == set(objects)
+    for n in objects:
+        _same(a[n], b[n])
+    assert json.loads((run / "report.json").read_text())["funnel"] == report["funnel"]
+    # Resuming with other settings is refused.
+    with pytest.raises(DatasetError):
+        generate(objects, dataclasses.replace(cfg, seed=5), run, resume=True, workers=1, html=False)
+
+
+@pytest.mark.slow
+def test_ray_local_gives_the_same_dataset(tmp_path: Path) -> None:
+    pytest.importorskip("ray", reason="the ray extra is not installed")
+    cfg = tiny(seeds=4, iterations=8)
+    a = generate(["box"], cfg, tmp_path / "pool", workers=1, html=False)
+    b = generate(["box"], cfg, tmp_path / "ray", ray_address="local", html=False)
+    assert a.funnel == b.funnel
+    _same(_entries(tmp_path / "pool")["box"], _entries(tmp_path / "ray")["box"])
