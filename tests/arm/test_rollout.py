@@ -12,7 +12,14 @@ import torch
 
 from synmandex.arm import ArmConfig, build_arms, default_layout
 from synmandex.arm.handmade import box_side_grasps, table_pose
-from synmandex.arm.rollout import execute_rollout, load_rollouts, plan_rollouts, save_rollouts
+from synmandex.arm.rollout import (
+    RolloutResult,
+    execute_rollout,
+    execute_rollouts,
+    load_rollouts,
+    plan_rollouts,
+    save_rollouts,
+)
 from synmandex.arm.scene import ArmScene, arm_scene_xml
 from synmandex.objects import PreparedObject, prepare
 
@@ -105,3 +112,38 @@ def test_rollout_config_validation() -> None:
     cfg = ArmConfig()
     assert ArmConfig.from_yaml(cfg.to_yaml()) == cfg
     assert dataclasses.replace(cfg.rollout, hold_s=0.0).hold_s == 0.0
+
+
+def _same(a: RolloutResult, b: RolloutResult) -> bool:
+    return (
+        a.label == b.label
+        and a.phases == b.phases
+        and a.held == b.held
+        and all(
+            np.array_equal(getattr(a, k), getattr(b, k)) for k in ("t", "q_arm", "q_hand", "object_pose7")
+        )
+        and (a.lift_m == b.lift_m or (np.isnan(a.lift_m) and np.isnan(b.lift_m)))
+    )
+
+
+def test_execute_rollouts_is_deterministic_for_any_worker_count(box: PreparedObject) -> None:
+    cfg, arms, T_wo, Ts, qs = _box_task(box, "bimanual")
+    # three tasks: the hand-made grasp, the box shifted 1 cm (same wrists), and an unreachable one
+    T_shift = T_wo.copy()
+    T_shift[1, 3] += 0.01
+    T_far = [T.copy() for T in Ts]
+    T_far[1][0, 3] += 1.5
+    tasks_T = [np.stack([Ts[h], Ts[h], T_far[h]]) for h in range(2)]
+    tasks_q = [np.stack([qs[h]] * 3) for h in range(2)]
+    plan = plan_rollouts(arms, tasks_T, tasks_q, np.stack([T_wo, T_shift, T_wo]), box.sdf, cfg,
+                         torch.Generator().manual_seed(0))  # fmt: skip
+    assert plan.label == (None, None, "wrist_unreachable")
+    one = execute_rollouts(plan, arms, cfg.layout, box, cfg, workers=1)
+    two = execute_rollouts(plan, arms, cfg.layout, box, cfg, workers=2, chunks_per_worker=1)
+    assert [r.label for r in one] == ["success", "success", "wrist_unreachable"]
+    assert all(_same(a, b) for a, b in zip(one, two, strict=True))
+    # the batched entry point is execute_rollout over a scene compiled here, rollout by rollout
+    scene = ArmScene(arm_scene_xml(arms, cfg.layout, box.convex_parts, box.mass, cfg.rollout), arms)
+    assert all(_same(execute_rollout(scene, plan, b, cfg), one[b]) for b in (1, 0, 2))
+    # the two box poses give different trajectories (the check above can fail)
+    assert not np.array_equal(one[0].object_pose7, one[1].object_pose7)

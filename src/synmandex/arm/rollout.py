@@ -30,13 +30,13 @@ import math
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
 from synmandex._io import atomic_write_bytes
-from synmandex.arm.config import ArmConfig
+from synmandex.arm.config import ArmConfig, LayoutConfig
 from synmandex.arm.ik import (
     IKResult,
     SceneGeometry,
@@ -47,14 +47,38 @@ from synmandex.arm.ik import (
     solve_ik,
 )
 from synmandex.arm.robot import ArmHand
-from synmandex.arm.scene import ArmScene
+from synmandex.arm.scene import arm_scene_xml
+from synmandex.arm.simulate import (
+    PHASES,
+    ArmNames,
+    ArmScene,
+    Keyframes,
+    RolloutResult,
+    empty_result,
+    execute_keyframes,
+    run_chunk,
+)
 from synmandex.errors import ShapeError
+from synmandex.objects.convex import ConvexPart
+from synmandex.objects.mass import MassProperties
 from synmandex.objects.sdf import SDFGrid
 from synmandex.sim.record import palm_normal_wrist, squeeze_direction
 from synmandex.sim.scene import pose7
 
+__all__ = [
+    "LABELS",
+    "PHASES",
+    "RolloutPlan",
+    "RolloutResult",
+    "execute_rollout",
+    "execute_rollouts",
+    "keyframes",
+    "load_rollouts",
+    "plan_rollouts",
+    "save_rollouts",
+]
+
 LABELS = ("success", "wrist_unreachable", "approach_collision", "arm_collision", "slip_or_object_loss")
-PHASES = ("approach", "close", "squeeze", "lift", "hold")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,32 +100,6 @@ class RolloutPlan:
     def n(self) -> int:
         """B."""
         return len(self.label)
-
-
-@dataclasses.dataclass(frozen=True)
-class RolloutResult:
-    """One rollout: label, lift figures and synchronised trajectories (T control steps).
-
-    ``q_arm`` (T, H, 6) and ``q_hand`` (T, H, J) are the measured joints, ``object_pose7``
-    (T, 7) the object's pose, ``t`` (T,) seconds since the approach began; ``phases`` maps
-    each phase to its ``(start, stop)`` control-step range. Rollouts rejected before
-    simulation have T = 0.
-    """
-
-    label: str
-    lift_m: float  # max over the lift and hold phases of z_t - z_0 (nan without simulation)
-    final_rise_m: float
-    held: bool
-    t: np.ndarray
-    q_arm: np.ndarray
-    q_hand: np.ndarray
-    object_pose7: np.ndarray
-    phases: dict[str, tuple[int, int]]
-
-    @property
-    def success(self) -> bool:
-        """The label is ``success``."""
-        return self.label == "success"
 
 
 def _tensor(x: np.ndarray | torch.Tensor) -> torch.Tensor:
@@ -221,17 +219,16 @@ def _repeat_scene(scene: SceneGeometry, n: int) -> SceneGeometry:
     return dataclasses.replace(scene, T_world_object=scene.T_world_object.repeat_interleave(n, 0))
 
 
-def _empty(label: str, H: int, J: int) -> RolloutResult:
-    return RolloutResult(
-        label,
-        math.nan,
-        math.nan,
-        False,
-        np.zeros(0),
-        np.zeros((0, H, 6)),
-        np.zeros((0, H, J)),
-        np.zeros((0, 7)),
-        {},
+def keyframes(plan: RolloutPlan, b: int) -> Keyframes:
+    """The keyframes of rollout ``b`` (numpy, what a worker process receives)."""
+    return Keyframes(
+        tuple(q[b] for q in plan.q_arm_pre),
+        tuple(q[b] for q in plan.q_arm_grasp),
+        tuple(q[b] for q in plan.q_arm_lift),
+        tuple(q[b] for q in plan.q_hand_open),
+        tuple(q[b] for q in plan.q_hand_grasp),
+        tuple(q[b] for q in plan.q_hand_squeeze),
+        pose7(plan.T_world_object[b]),
     )
 
 
@@ -241,68 +238,70 @@ def execute_rollout(
     """Run rollout ``b`` of ``plan`` in ``scene`` (module docstring); kinematic failures return
     their label without simulating."""
     cfg = (config or ArmConfig()).rollout
-    H = len(scene.arms)
-    J = scene.arms[0].hand.num_joints
     pre_label = plan.label[b]
     if pre_label is not None:
-        return _empty(pre_label, H, J)
-    qa_pre = [q[b] for q in plan.q_arm_pre]
-    qa_g = [q[b] for q in plan.q_arm_grasp]
-    qa_l = [q[b] for q in plan.q_arm_lift]
-    qh_o = [q[b] for q in plan.q_hand_open]
-    qh_g = [q[b] for q in plan.q_hand_grasp]
-    qh_s = [q[b] for q in plan.q_hand_squeeze]
-    scene.reset(qa_pre, qh_o, pose7(plan.T_world_object[b]))
-    dt = cfg.timestep * cfg.control_every
-    scene.step(max(1, round(0.05 / cfg.timestep)))  # let the object settle on the table
-    z0 = float(scene.object_pose7()[2])
-    schedule = [
-        ("approach", cfg.approach_s, (qa_pre, qa_g), (qh_o, qh_o)),
-        ("close", cfg.close_s, (qa_g, qa_g), (qh_o, qh_g)),
-        ("squeeze", cfg.squeeze_s, (qa_g, qa_g), (qh_g, qh_s)),
-        ("lift", cfg.lift_s, (qa_g, qa_l), (qh_s, qh_s)),
-        ("hold", cfg.hold_s, (qa_l, qa_l), (qh_s, qh_s)),
-    ]
-    ts, qas, qhs, objs = [], [], [], []
-    phases: dict[str, tuple[int, int]] = {}
-    arm_hit = approach_table = False
-    held = False
-    step = 0
-    for name, duration, (a0, a1), (h0, h1) in schedule:
-        ticks = max(1, round(duration / dt)) if duration > 0 else 0
-        start = step
-        for i in range(ticks):
-            s = (i + 1) / ticks
-            scene.set_targets(
-                [x + s * (y - x) for x, y in zip(a0, a1, strict=True)],
-                [x + s * (y - x) for x, y in zip(h0, h1, strict=True)],
-            )
-            scene.step(cfg.control_every)
-            step += 1
-            qa, qh = scene.joint_state()
-            ts.append(step * dt)
-            qas.append(np.stack(qa))
-            qhs.append(np.stack(qh))
-            objs.append(scene.object_pose7())
-            hit, table, held = scene.contact_flags()
-            arm_hit |= hit
-            approach_table |= table and name == "approach"
-        phases[name] = (start, step)
-    z = np.array([o[2] for o in objs]) - z0
-    after = z[phases["lift"][0] :]
-    lift_m = float(after.max()) if after.size else math.nan
-    final = float(z[-1])
-    if arm_hit:
-        label = "arm_collision"
-    elif approach_table:
-        label = "approach_collision"
-    elif lift_m > cfg.lift_threshold_m and final > cfg.lift_threshold_m and held:
-        label = "success"
+        return empty_result(pre_label, len(scene.index), scene.names[0].num_hand_joints)
+    return execute_keyframes(scene, keyframes(plan, b), cfg)
+
+
+class _SceneObject(Protocol):
+    """What :func:`execute_rollouts` needs of an object (e.g. a ``PreparedObject``)."""
+
+    @property
+    def convex_parts(self) -> Sequence[ConvexPart]: ...
+
+    @property
+    def mass(self) -> MassProperties: ...
+
+
+def execute_rollouts(
+    plan: RolloutPlan,
+    arms: Sequence[ArmHand],
+    layout: LayoutConfig,
+    obj: _SceneObject,
+    config: ArmConfig | None = None,
+    workers: int | None = 2,
+    chunks_per_worker: int = 4,
+) -> list[RolloutResult]:
+    """Execute every rollout of ``plan`` (all of one object); results in plan order.
+
+    The scene's MJCF is built once here; with ``workers`` > 1 the rollouts that reach
+    simulation go in about ``workers * chunks_per_worker`` chunks to the persistent spawn pool
+    of :mod:`synmandex.sim.evaluate`, whose workers compile the scene once each
+    (:func:`~synmandex.arm.simulate.run_chunk`, torch-free). Every rollout starts from a reset
+    scene, so the results depend only on the plan, the object and the config: identical for
+    any number of workers and any chunking. ``workers`` None uses one per usable core, 1 runs
+    in this process.
+    """
+    from synmandex.sim.evaluate import _pool, default_workers, shutdown_pool
+
+    cfg = config or ArmConfig()
+    n_workers = default_workers() if workers is None else max(1, int(workers))
+    names = [ArmNames.of(a) for a in arms]
+    H, J = len(names), names[0].num_hand_joints
+    out: list[RolloutResult | None] = [None if lab is None else empty_result(lab, H, J) for lab in plan.label]
+    todo = [b for b in range(plan.n) if plan.label[b] is None]
+    if not todo:
+        return [r for r in out if r is not None]
+    xml = arm_scene_xml(arms, layout, obj.convex_parts, obj.mass, cfg.rollout)
+    kfs = [keyframes(plan, b) for b in todo]
+    if n_workers == 1 or len(todo) == 1:
+        results = run_chunk(xml, names, kfs, cfg.rollout)
     else:
-        label = "slip_or_object_loss"
-    return RolloutResult(
-        label, lift_m, final, held, np.asarray(ts), np.stack(qas), np.stack(qhs), np.stack(objs), phases
-    )
+        size = max(1, math.ceil(len(todo) / (n_workers * chunks_per_worker)))
+        pool = _pool(n_workers)
+        try:
+            futures = [
+                pool.submit(run_chunk, xml, names, kfs[k : k + size], cfg.rollout)
+                for k in range(0, len(kfs), size)
+            ]
+            results = [r for f in futures for r in f.result()]
+        except BaseException:
+            shutdown_pool()  # a broken or interrupted pool is not reused
+            raise
+    for b, r in zip(todo, results, strict=True):
+        out[b] = r
+    return [r for r in out if r is not None]
 
 
 def save_rollouts(out_dir: str | Path, results: Sequence[RolloutResult], meta: dict[str, Any]) -> None:

@@ -3,7 +3,8 @@
 :func:`rollout_runs` reads run folders (``synmandex grasp optimize`` output), places each
 object on the layout's table in its most stable pose at ``object_xy``, assigns each grasp's
 hands to the layout's arms by hand name, plans every grasp of a run in one batch
-(:func:`~synmandex.arm.rollout.plan_rollouts`) and executes them in one compiled scene.
+(:func:`~synmandex.arm.rollout.plan_rollouts`) and executes them in a process pool
+(:func:`~synmandex.arm.rollout.execute_rollouts`).
 """
 
 from __future__ import annotations
@@ -19,8 +20,7 @@ import torch
 from synmandex.arm.config import ArmConfig
 from synmandex.arm.handmade import table_pose
 from synmandex.arm.robot import build_arms
-from synmandex.arm.rollout import RolloutPlan, RolloutResult, execute_rollout, plan_rollouts
-from synmandex.arm.scene import ArmScene, arm_scene_xml
+from synmandex.arm.rollout import RolloutPlan, RolloutResult, execute_rollouts, plan_rollouts
 from synmandex.errors import ConfigError
 
 
@@ -40,8 +40,11 @@ def rollout_runs(
     valid_only: bool = False,
     limit: int | None = None,
     seed: int = 0,
+    workers: int | None = 2,
 ) -> tuple[list[RunRollouts], float]:
     """Roll out every grasp under ``grasp_dir``; returns the per-run rollouts and the seconds.
+
+    ``workers``: simulation processes (:func:`~synmandex.arm.rollout.execute_rollouts`).
 
     Raises:
         ConfigError: a run's hands are not the layout's (e.g. a bimanual run on ``right``).
@@ -74,8 +77,7 @@ def rollout_runs(
             arms, T_w, q_h, np.stack([r.T_world_object for r in records]), obj.sdf, cfg,
             torch.Generator().manual_seed(seed),
         )  # fmt: skip
-        scene = ArmScene(arm_scene_xml(arms, lay, obj.convex_parts, obj.mass, cfg.rollout), arms)
-        results = tuple(execute_rollout(scene, plan, b, cfg) for b in range(plan.n))
+        results = tuple(execute_rollouts(plan, arms, lay, obj, cfg, workers))
         out.append(RunRollouts(run_dir, run.object, plan, results))
     return out, time.perf_counter() - t0
 

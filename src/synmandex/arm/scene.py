@@ -17,7 +17,8 @@
 Everything collides with everything except a hand's excluded link pairs, a body and its
 parent (also the base and link 1), and the last three arm bodies with the hand's root (they touch
 at the connector).
-:class:`ArmScene` compiles it and reads/writes joint states by arm.
+:class:`~synmandex.arm.simulate.ArmScene` (torch-free, re-exported here) compiles it and reads and
+writes joint states by arm.
 """
 
 from __future__ import annotations
@@ -30,13 +31,14 @@ import numpy as np
 
 from synmandex.arm.config import LayoutConfig, RolloutConfig
 from synmandex.arm.robot import ArmHand
-from synmandex.errors import SimulationError
+from synmandex.arm.simulate import OBJECT_BODY, ArmScene
 from synmandex.geometry import matrix_to_quat
 from synmandex.hands.mujoco_export import MujocoExportConfig, hand_to_mjcf
 from synmandex.objects import MassProperties, object_mjcf
 from synmandex.objects.convex import ConvexPart
 
-OBJECT_BODY = "object"
+__all__ = ["OBJECT_BODY", "UR5E_EFFORT", "UR5E_MASSES", "ArmScene", "arm_scene_xml"]
+
 # UR5e link masses (kg), Universal Robots' published dynamics parameters
 UR5E_MASSES = (3.761, 8.058, 2.846, 1.37, 1.3, 0.365)
 UR5E_EFFORT = (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)
@@ -113,6 +115,7 @@ def arm_scene_xml(
         timestep=f"{cfg.timestep:g}",
         integrator="implicitfast",
         cone="elliptic",
+        jacobian="sparse",
         impratio="10",
         gravity="0 0 -9.81",
     )
@@ -189,128 +192,3 @@ def arm_scene_xml(
     if len(contact) == 0:
         root.remove(contact)
     return ET.tostring(root, encoding="unicode")
-
-
-@dataclasses.dataclass(frozen=True)
-class _ArmIndex:
-    arm_qpos: np.ndarray  # (6,)
-    arm_ctrl: np.ndarray  # (6,)
-    hand_qpos: np.ndarray  # (J,)
-    hand_ctrl: np.ndarray  # (J,)
-    arm_geoms: np.ndarray  # geom ids of the arm links (not the hand)
-    hand_geoms: np.ndarray
-
-
-class ArmScene:
-    """A compiled arm scene and its data; reused for every rollout with the same object.
-
-    Attributes:
-        model, data: ``mujoco.MjModel`` / ``MjData``; arms: the arms in layout order.
-    """
-
-    def __init__(self, xml: str, arms: Sequence[ArmHand]) -> None:
-        import mujoco
-
-        self._mj = mujoco
-        try:
-            self.model = mujoco.MjModel.from_xml_string(xml)
-        except ValueError as exc:
-            raise SimulationError(f"cannot compile the arm scene: {exc}") from exc
-        self.data = mujoco.MjData(self.model)
-        self.arms = list(arms)
-        m = self.model
-
-        def jid(name: str) -> int:
-            return int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name))
-
-        def aid(name: str) -> int:
-            return int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, name))
-
-        def bid(name: str) -> int:
-            return int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name))
-
-        self.object_body = bid(OBJECT_BODY)
-        self.object_qpos = int(m.jnt_qposadr[m.body_jntadr[self.object_body]])
-        self.object_geoms = np.nonzero(m.geom_bodyid == self.object_body)[0]
-        self.table_geom = int(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table"))
-        self.index = []
-        for arm in self.arms:
-            jn = [f"{arm.name}_{n}" for n in arm.spec.joint_names]
-            arm_bodies = [bid(f"{arm.name}_base")] + [bid(f"{arm.name}_link{k}") for k in range(1, 7)]
-            hand_bodies = [bid(n) for n in arm.hand.link_names]
-            self.index.append(
-                _ArmIndex(
-                    np.array([m.jnt_qposadr[jid(n)] for n in jn]),
-                    np.array([aid(f"act_{n}") for n in jn]),
-                    np.array([m.jnt_qposadr[jid(n)] for n in arm.hand.joint_names]),
-                    np.array([aid(f"act_{n}") for n in arm.hand.joint_names]),
-                    np.nonzero(np.isin(m.geom_bodyid, arm_bodies))[0],
-                    np.nonzero(np.isin(m.geom_bodyid, hand_bodies))[0],
-                )
-            )
-        self._arm_geom = np.zeros(m.ngeom, bool)
-        self._hand_geom = np.zeros(m.ngeom, bool)
-        self._owner = np.full(m.ngeom, -1)
-        for h, idx in enumerate(self.index):
-            self._arm_geom[idx.arm_geoms] = True
-            self._hand_geom[idx.hand_geoms] = True
-            self._owner[idx.arm_geoms] = h
-            self._owner[idx.hand_geoms] = h
-        self._object_geom = np.zeros(m.ngeom, bool)
-        self._object_geom[self.object_geoms] = True
-
-    def reset(
-        self, q_arm: Sequence[np.ndarray], q_hand: Sequence[np.ndarray], object_pose7: np.ndarray
-    ) -> None:
-        """Fresh state: arms and hands at the given joints (also their targets), object at rest."""
-        mj, d = self._mj, self.data
-        mj.mj_resetData(self.model, d)
-        for idx, qa, qh in zip(self.index, q_arm, q_hand, strict=True):
-            d.qpos[idx.arm_qpos] = qa
-            d.qpos[idx.hand_qpos] = qh
-            d.ctrl[idx.arm_ctrl] = qa
-            d.ctrl[idx.hand_ctrl] = qh
-        d.qpos[self.object_qpos : self.object_qpos + 7] = object_pose7
-        mj.mj_forward(self.model, d)
-
-    def set_targets(self, q_arm: Sequence[np.ndarray], q_hand: Sequence[np.ndarray]) -> None:
-        """Joint targets of every arm (6,) and hand (J,)."""
-        d = self.data
-        for idx, qa, qh in zip(self.index, q_arm, q_hand, strict=True):
-            d.ctrl[idx.arm_ctrl] = qa
-            d.ctrl[idx.hand_ctrl] = qh
-
-    def step(self, n: int) -> None:
-        """Advance ``n`` steps; raise :class:`SimulationError` on a non-finite state."""
-        self._mj.mj_step(self.model, self.data, nstep=n)
-        if not np.isfinite(self.data.qpos[self.object_qpos]):
-            raise SimulationError("the arm simulation diverged (non-finite object state)")
-
-    def joint_state(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
-        """Current arm (6,) and hand (J,) joint positions per arm."""
-        d = self.data
-        return [d.qpos[i.arm_qpos].copy() for i in self.index], [
-            d.qpos[i.hand_qpos].copy() for i in self.index
-        ]
-
-    def object_pose7(self) -> np.ndarray:
-        """(7,) ``(x, y, z, qw, qx, qy, qz)`` of the object."""
-        return np.array(self.data.qpos[self.object_qpos : self.object_qpos + 7])
-
-    def contact_flags(self) -> tuple[bool, bool, bool]:
-        """Current contacts: (an arm link touches the table, the object or a robot geom, any
-        robot geom touches the table, a hand touches the object). Hand-hand contacts between
-        the two robots are allowed (bimanual grasps may bring fingers together)."""
-        d = self.data
-        n = d.ncon
-        if n == 0:
-            return False, False, False
-        g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
-        arm1, arm2 = self._arm_geom[g1], self._arm_geom[g2]
-        robot1, robot2 = arm1 | self._hand_geom[g1], arm2 | self._hand_geom[g2]
-        table1, table2 = g1 == self.table_geom, g2 == self.table_geom
-        obj1, obj2 = self._object_geom[g1], self._object_geom[g2]
-        arm_hit = bool(((arm1 & (table2 | obj2 | robot2)) | (arm2 & (table1 | obj1 | robot1))).any())
-        table_hit = bool(((robot1 & table2) | (robot2 & table1)).any())
-        held = bool(((self._hand_geom[g1] & obj2) | (self._hand_geom[g2] & obj1)).any())
-        return arm_hit, table_hit, held
