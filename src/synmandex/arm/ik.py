@@ -452,31 +452,87 @@ def _seed_ok(ev: _Eval, cfg: IKConfig, geort: bool) -> torch.Tensor:
     return ok & (ev.table >= -cfg.max_penetration_m) & (ev.obj >= -cfg.max_penetration_m)
 
 
+def _arm_arm_capsules(
+    arm: ArmHand, tg: ArmTargets, x: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The capsules of the arm-arm checks (arm capsules beyond the shoulder and the palm's) at
+    states ``x (B, S, n)``: endpoints (B, S, C, 3) x 2 and radii (C,)."""
+    B, S, _ = x.shape
+    fk = arm.forward_kinematics(x.reshape(B * S, -1)[:, :6])
+    caps = arm.arm_capsules(fk.arm)
+    sel = arm.table_capsules.to(x.device)
+    T = fk.T_world_wrist.reshape(B, S, 4, 4)
+    R, p = T[:, :, None, :3, :3], T[:, :, None, :3, 3]
+    pa = (R @ tg.palm_a[:, None, :, :, None])[..., 0] + p  # (B, S, Cp, 3)
+    pb = (R @ tg.palm_b[:, None, :, :, None])[..., 0] + p
+    a = torch.cat([caps.a[:, sel].reshape(B, S, -1, 3), pa], 2)  # (B, S, C, 3)
+    b = torch.cat([caps.b[:, sel].reshape(B, S, -1, 3), pb], 2)
+    return a, b, torch.cat([caps.radius[sel], tg.palm_r])
+
+
+_Caps = tuple[torch.Tensor, torch.Tensor, torch.Tensor]
+
+
+def _pair_clearance(c0: _Caps, c1: _Caps, i0: torch.Tensor, i1: torch.Tensor) -> torch.Tensor:
+    """(B, K) smallest distance between the arms for the seed pairs ``(i0, i1)`` (B, K) each,
+    from :func:`_arm_arm_capsules` of each arm."""
+    rows = torch.arange(i0.shape[0], device=i0.device)[:, None]
+    (a0, b0, r0), (a1, b1, r1) = c0, c1
+    A0, B0, A1, B1 = a0[rows, i0], b0[rows, i0], a1[rows, i1], b1[rows, i1]  # (B, K, C, 3)
+    d = capsule_capsule_distance(
+        A0[:, :, :, None], B0[:, :, :, None], r0[:, None], A1[:, :, None], B1[:, :, None], r1[None, :]
+    )  # (B, K, C0, C1)
+    return d.amin((-1, -2))
+
+
 def _arm_arm_clearance(
     arms: Sequence[ArmHand], targets: Sequence[ArmTargets], xs: Sequence[torch.Tensor]
 ) -> torch.Tensor:
     """(B, S0, S1) smallest distance between the two arms (arm capsules beyond the shoulder and
     the palms' capsules) for every pair of seeds."""
-    per = []
-    for arm, tg, x in zip(arms, targets, xs, strict=True):
-        B, S, _ = x.shape
-        fk = arm.forward_kinematics(x.reshape(B * S, -1)[:, :6])
-        caps = arm.arm_capsules(fk.arm)
-        sel = arm.table_capsules.to(x.device)
-        T = fk.T_world_wrist.reshape(B, S, 4, 4)
-        R, p = T[:, :, None, :3, :3], T[:, :, None, :3, 3]
-        pa = (R @ tg.palm_a[:, None, :, :, None])[..., 0] + p  # (B, S, Cp, 3)
-        pb = (R @ tg.palm_b[:, None, :, :, None])[..., 0] + p
-        a = torch.cat([caps.a[:, sel].reshape(B, S, -1, 3), pa], 2)  # (B, S, C, 3)
-        b = torch.cat([caps.b[:, sel].reshape(B, S, -1, 3), pb], 2)
-        r = torch.cat([caps.radius[sel], tg.palm_r])  # (C,)
-        per.append((a, b, r))
-    (a0, b0, r0), (a1, b1, r1) = per
-    d = capsule_capsule_distance(
-        a0[:, :, None, :, None], b0[:, :, None, :, None], r0[:, None],
-        a1[:, None, :, None, :], b1[:, None, :, None, :], r1[None, :],
-    )  # fmt: skip  # (B, S0, S1, C0, C1)
-    return d.amin((-1, -2))
+    c0, c1 = (_arm_arm_capsules(arm, tg, x) for arm, tg, x in zip(arms, targets, xs, strict=True))
+    B, S0, S1 = xs[0].shape[0], xs[0].shape[1], xs[1].shape[1]
+    i0 = torch.arange(S0, device=xs[0].device).repeat_interleave(S1)[None].expand(B, -1)
+    i1 = torch.arange(S1, device=xs[0].device).repeat(S0)[None].expand(B, -1)
+    return _pair_clearance(c0, c1, i0, i1).reshape(B, S0, S1)
+
+
+def _pick_pairs(
+    score: torch.Tensor, c0: _Caps, c1: _Caps, S1: int, tol: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per candidate the seed pair of lowest ``score + 1e3 [clearance < -tol]`` (flat index into
+    (S0, S1)) and its clearance, from ``score (B, S0 S1)`` without the clearance term.
+
+    Exactly the argmin over every pair, without measuring every pair: pairs are visited in
+    order of ``score`` (stable, so ties go to the lower index as in ``argmin``), in blocks of
+    1, 4, 16, ... columns, and a candidate is closed once a block holds a clear pair (every
+    later pair scores at least as much).
+    """
+    B, M = score.shape
+    order = torch.argsort(score, dim=1, stable=True)
+    best = torch.full((B,), math.inf, dtype=score.dtype, device=score.device)
+    best_idx = torch.zeros(B, dtype=torch.long, device=score.device)
+    best_d = torch.full((B,), math.nan, dtype=score.dtype, device=score.device)
+    open_ = torch.ones(B, dtype=torch.bool, device=score.device)
+    start, width = 0, 1
+    while start < M and bool(open_.any()):
+        rows = torch.nonzero(open_)[:, 0]
+        cols = order[rows, start : start + width]  # (R, k)
+        sub0 = (c0[0][rows], c0[1][rows], c0[2])
+        sub1 = (c1[0][rows], c1[1][rows], c1[2])
+        d = _pair_clearance(sub0, sub1, cols // S1, cols % S1)  # (R, k)
+        final = score[rows[:, None], cols] + (d < -tol) * 1e3
+        k = final.argmin(1)
+        ar = torch.arange(rows.shape[0], device=score.device)
+        f = final[ar, k]
+        upd = f < best[rows]
+        best[rows[upd]] = f[upd]
+        best_idx[rows[upd]] = cols[ar, k][upd]
+        best_d[rows[upd]] = d[ar, k][upd]
+        open_[rows[(d >= -tol).any(1)]] = False
+        start += width
+        width *= 4
+    return best_idx, best_d
 
 
 def _exact(arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig, x: torch.Tensor) -> ArmIKResult:
@@ -547,13 +603,14 @@ def solve_ik(
         pick = [score.argmin(1)]
         clearance = torch.full((B,), math.inf, dtype=xs[0].dtype, device=xs[0].device)
     else:
-        d = _arm_arm_clearance(problem.arms, problem.targets, xs)  # (B, S0, S1)
-        bad = (~oks[0])[:, :, None] * 1e6 + (~oks[1])[:, None, :] * 1e6 + (d < -cfg.max_penetration_m) * 1e3
+        bad = (~oks[0])[:, :, None] * 1e6 + (~oks[1])[:, None, :] * 1e6
         score = costs[0][:, :, None] + costs[1][:, None, :] + bad  # (B, S0, S1)
-        flat = score.reshape(B, -1).argmin(1)
+        caps = [
+            _arm_arm_capsules(a, tg, x) for a, tg, x in zip(problem.arms, problem.targets, xs, strict=True)
+        ]
         S1 = xs[1].shape[1]
+        flat, clearance = _pick_pairs(score.reshape(B, -1), caps[0], caps[1], S1, cfg.max_penetration_m)
         pick = [flat // S1, flat % S1]
-        clearance = d[rows, pick[0], pick[1]]
     results = tuple(
         _exact(arm, tg, problem.scene, cfg, x[rows, k])
         for arm, tg, x, k in zip(problem.arms, problem.targets, xs, pick, strict=True)

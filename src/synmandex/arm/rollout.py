@@ -40,9 +40,10 @@ from synmandex.arm.config import ArmConfig, LayoutConfig
 from synmandex.arm.ik import (
     IKResult,
     SceneGeometry,
-    _arm_arm_clearance,
+    _arm_arm_capsules,
     _evaluate,
     _expand,
+    _pair_clearance,
     build_ik_problem,
     solve_ik,
 )
@@ -181,10 +182,10 @@ def plan_rollouts(
         lift_ok &= (ev_l.table.reshape(B, n) >= tol).all(1)
     if len(arms) == 2:
         tol = -cfg.ik.max_penetration_m
-        da = _arm_arm_clearance(arms, tgs, paths_a)  # (B, n, n)
-        dl = _arm_arm_clearance(arms, tgs, paths_l)
-        approach_ok &= (torch.diagonal(da, dim1=1, dim2=2) >= tol).all(1)
-        lift_ok &= (torch.diagonal(dl, dim1=1, dim2=2) >= tol).all(1)
+        same = torch.arange(n)[None].expand(B, -1)  # point k of one arm's path with point k of the other's
+        for paths, ok in ((paths_a, approach_ok), (paths_l, lift_ok)):
+            c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths, strict=True))
+            ok &= (_pair_clearance(c0, c1, same, same) >= tol).all(1)
     labels: list[str | None] = []
     for b in range(B):
         if not all(bool(r.reachable[b]) for ik in (ik_g, ik_p, ik_l) for r in ik.arms):
