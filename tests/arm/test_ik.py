@@ -5,11 +5,22 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 import torch
 
-from synmandex.arm import ArmHand, ArmPlacement, IKConfig, SceneGeometry, build_ik_problem, solve_ik
-from synmandex.arm.ik import _evaluate, _expand
+from synmandex.arm import (
+    ArmConfig,
+    ArmHand,
+    ArmPlacement,
+    IKConfig,
+    SceneGeometry,
+    build_arms,
+    build_ik_problem,
+    solve_ik,
+)
+from synmandex.arm.handmade import box_side_grasps
+from synmandex.arm.ik import _arm_arm_terms, _evaluate, _expand
 from synmandex.arm.ur5e import wrap_to_pi
 from synmandex.errors import ShapeError, UnknownNameError
 
@@ -111,3 +122,69 @@ def test_bad_inputs(arm: ArmHand) -> None:
         solve_ik(build_ik_problem([arm], [T], [qh], FAR, IKConfig(analytic_seeds=False, random_seeds=0)))
     with pytest.raises(UnknownNameError, match="known: geort, wrist"):
         dataclasses.replace(IKConfig(), mode="cuRobo")  # type: ignore[arg-type]
+
+
+def _close_palms(half_y: float) -> tuple[list[ArmHand], list[torch.Tensor], list[torch.Tensor], ArmConfig]:
+    """Both hands' side grasps on a box ``2 half_y`` thick, 10 cm above the table: the thinner
+    the box, the closer the two palms (and wrists) come."""
+    cfg = ArmConfig()
+    arms = build_arms(cfg.layout)
+    T_wo = np.eye(4)
+    T_wo[:3, 3] = [0.55, 0.0, cfg.layout.table_height + 0.1]
+    Ts, qs = box_side_grasps(arms, np.array([0.05, half_y, 0.05]), T_wo, depth_m=0.0)
+    return arms, [torch.as_tensor(T)[None] for T in Ts], [torch.as_tensor(q)[None] for q in qs], cfg
+
+
+def test_arm_arm_jacobian_matches_finite_differences() -> None:
+    arms, T, q, cfg = _close_palms(0.026)
+    ik = dataclasses.replace(cfg.ik, arm_arm_margin=0.05)  # many pairs active
+    prob = build_ik_problem(arms, T, q, SceneGeometry(cfg.layout.table_height), ik)
+    g = torch.Generator().manual_seed(0)
+    x0 = [a.analytic_ik(t).q[:, 0] for a, t in zip(arms, T, strict=True)]  # (1, 6) each
+    xs = [torch.cat([x + 0.02 * torch.randn(x.shape, generator=g, dtype=F64), 0.05 * q_], 1)
+          for x, q_ in zip(x0, q, strict=True)]  # fmt: skip
+    r, J, _ = _arm_arm_terms(arms, prob.targets, xs, ik)
+    active = r[0] > 1e-4
+    assert int(active.sum()) >= 5
+    n0 = xs[0].shape[1]
+    x = torch.cat(xs, 1)
+    eps = 1e-6
+    fd = torch.zeros_like(J)
+    arm_cols = [*range(6), *range(n0, n0 + 6)]
+    for k in arm_cols:
+        xp, xm = x.clone(), x.clone()
+        xp[:, k] += eps
+        xm[:, k] -= eps
+        rp = _arm_arm_terms(arms, prob.targets, [xp[:, :n0], xp[:, n0:]], ik)[0]
+        rm = _arm_arm_terms(arms, prob.targets, [xm[:, :n0], xm[:, n0:]], ik)[0]
+        fd[..., k] = (rp - rm) / (2 * eps)
+    err = (J - fd)[0][active][:, arm_cols].abs().max()
+    assert float(err) < 1e-4 * float(fd[0][active][:, arm_cols].abs().max())
+    # hand joints do not move the palm
+    assert float(J[0, :, 6:n0].abs().max()) == 0.0
+
+
+def test_arm_arm_term_rescues_clashing_pairs() -> None:
+    arms, T, q, cfg = _close_palms(0.026)
+    scene = SceneGeometry(cfg.layout.table_height)
+    out = {}
+    for on in (False, True):
+        ik = dataclasses.replace(cfg.ik, arm_arm_objective=on)
+        out[on] = solve_ik(build_ik_problem(arms, T, q, scene, ik), torch.Generator().manual_seed(0))
+    off, with_term = out[False], out[True]
+    # alone each arm reaches its target, together they overlap: rejected without the term
+    assert all(bool(a.reachable[0]) for a in off.arms)
+    assert float(off.arm_arm_clearance_m[0]) < -cfg.ik.max_penetration_m
+    assert not bool(off.valid[0])
+    # the joint refinement moves both wrists a few millimetres apart and the pair is valid
+    assert bool(with_term.valid[0])
+    assert float(with_term.arm_arm_clearance_m[0]) >= -cfg.ik.max_penetration_m
+    for a in with_term.arms:
+        assert 0.5e-3 < float(a.wrist_pos_err_m[0]) <= cfg.ik.max_wrist_pos_m
+    # pairs that are valid already are left as they are
+    arms, T, q, cfg = _close_palms(0.05)
+    a = solve_ik(build_ik_problem(arms, T, q, scene, cfg.ik), torch.Generator().manual_seed(0))
+    b = solve_ik(build_ik_problem(arms, T, q, scene, dataclasses.replace(cfg.ik, arm_arm_objective=False)),
+                 torch.Generator().manual_seed(0))  # fmt: skip
+    assert bool(a.valid[0])
+    assert torch.equal(a.arms[0].q_arm, b.arms[0].q_arm)

@@ -129,6 +129,8 @@ class IKConfig(Config):
     max_penetration_m: float = 0.002
     max_limit_slack: float = 1e-6
     step_tol: float = 1e-6
+    arm_arm_objective: bool = True
+    arm_arm_margin: float = 0.0
 
     def __post_init__(self) -> None:
         check_choice("mode", self.mode, ("geort", "wrist"))
@@ -148,6 +150,7 @@ class IKConfig(Config):
             "collision_margin",
             "max_penetration_m",
             "max_limit_slack",
+            "arm_arm_margin",
         ):
             require_non_negative(name, getattr(self, name))
 

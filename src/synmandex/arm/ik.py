@@ -38,7 +38,7 @@ from synmandex.arm.config import IKConfig
 from synmandex.arm.robot import ArmHand
 from synmandex.errors import ConfigError, ShapeError
 from synmandex.geometry import so3_log
-from synmandex.hands.collision import capsule_capsule_distance
+from synmandex.hands.collision import capsule_capsule_distance, segment_segment_closest
 from synmandex.objects.sdf import SDFGrid
 
 TABLE_HAND_CAPSULES = 8
@@ -535,6 +535,105 @@ def _pick_pairs(
     return best_idx, best_d
 
 
+def _arm_arm_terms(
+    arms: Sequence[ArmHand], targets: Sequence[ArmTargets], xs: Sequence[torch.Tensor], cfg: IKConfig
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The arm-arm collision residual ``sqrt(lambda_coll) relu(arm_arm_margin - d)`` over every pair of
+    the two arms' capsules (those of :func:`_arm_arm_capsules`) at states ``xs[h] (P, n_h)``,
+    its Jacobian (P, K, n_0 + n_1) and the smallest distance (P,).
+
+    ``d = |c_0 - c_1| - r_0 - r_1`` with ``c_h`` the capsules' closest points; its gradient is
+    ``u^T dc_0/dq - u^T dc_1/dq`` with ``u`` the unit vector from ``c_1`` to ``c_0`` (the closest
+    points' own motion along the segments does not change d to first order); points on arm
+    body k move with joints 1..k, palm points with all six. Hand-joint columns are zero."""
+    P = xs[0].shape[0]
+    per = []
+    for arm, tg, x in zip(arms, targets, xs, strict=True):
+        fk = arm.forward_kinematics(x[:, :6])
+        a, b, r = _arm_arm_capsules(arm, tg, x[:, None])
+        sel = arm.table_capsules.to(x.device)
+        body = torch.cat(
+            [arm.capsule_body.to(x.device)[sel], torch.full_like(tg.palm_r, 6, dtype=torch.long)]
+        )
+        mask = (torch.arange(1, 7, device=x.device)[None] <= body[:, None]).to(x.dtype)  # (C, 6)
+        z = fk.arm.T_world_body[:, 1:, :3, 2]  # (P, 6, 3)
+        o = fk.arm.T_world_body[:, 1:, :3, 3]
+        per.append((a[:, 0], b[:, 0], r, z, o, mask))
+    (a0, b0, r0, z0, o0, m0), (a1, b1, r1, z1, o1, m1) = per
+    C0, C1 = a0.shape[1], a1.shape[1]
+    A0, B0 = a0[:, :, None], b0[:, :, None]  # (P, C0, 1, 3)
+    A1, B1 = a1[:, None], b1[:, None]  # (P, 1, C1, 3)
+    s, t = segment_segment_closest(A0, B0, A1, B1)  # (P, C0, C1)
+    c0 = A0 + s[..., None] * (B0 - A0)  # (P, C0, C1, 3)
+    c1 = A1 + t[..., None] * (B1 - A1)
+    diff = (c0 - c1).reshape(P, C0 * C1, 3)
+    dist = torch.sqrt((diff * diff).sum(-1) + 1e-18)  # (P, K)
+    u = diff / dist[..., None]
+    d = dist - (r0[:, None] + r1[None, :]).reshape(-1)  # (P, K)
+    J0 = _point_jac(z0, o0, c0.reshape(P, -1, 3), m0.repeat_interleave(C1, 0))  # (P, K, 3, 6)
+    J1 = _point_jac(z1, o1, c1.reshape(P, -1, 3), m1.repeat(C0, 1))
+    dd0 = torch.einsum("pkc,pkcj->pkj", u, J0)  # (P, K, 6)
+    dd1 = -torch.einsum("pkc,pkcj->pkj", u, J1)
+    wc = math.sqrt(cfg.lambda_coll)
+    m = cfg.arm_arm_margin
+    act = (m - d > 0).to(d.dtype)[..., None]
+    n0, n1 = xs[0].shape[1], xs[1].shape[1]
+    K = d.shape[1]
+    J = torch.cat([-wc * act * dd0, d.new_zeros(P, K, n0 - 6), -wc * act * dd1, d.new_zeros(P, K, n1 - 6)], 2)
+    return wc * torch.relu(m - d), J, d.min(1).values
+
+
+def _refine_pairs(problem: IKProblem, xs: Sequence[torch.Tensor], todo: torch.Tensor) -> list[torch.Tensor]:
+    """Joint Levenberg-Marquardt of the two arms' kept solutions ``xs[h] (B, n_h)`` on both arms'
+    objectives plus the arm-arm term of :func:`_arm_arm_terms`, for the candidates ``todo``
+    (B,) bool; the others are returned unchanged."""
+    cfg, (arm0, arm1) = problem.config, problem.arms
+    tg0, tg1 = problem.targets
+    idx = torch.nonzero(todo)[:, 0]
+    out = [x.clone() for x in xs]
+    if idx.numel() == 0:
+        return out
+    scene = problem.scene
+    if scene.T_world_object is not None and scene.T_world_object.ndim == 3:
+        scene = dataclasses.replace(scene, T_world_object=scene.T_world_object[idx])
+    t0, t1 = _rows(tg0, idx), _rows(tg1, idx)
+    n0 = xs[0].shape[1]
+    x = torch.cat([xs[0][idx], xs[1][idx]], 1)  # (P, n)
+    P, n = x.shape
+
+    def evaluate(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        e0 = _evaluate(arm0, t0, scene, cfg, x[:, :n0])
+        e1 = _evaluate(arm1, t1, scene, cfg, x[:, n0:])
+        ra, Ja, _ = _arm_arm_terms(problem.arms, (t0, t1), (x[:, :n0], x[:, n0:]), cfg)
+        JtJ = Ja.transpose(1, 2) @ Ja
+        JtJ[:, :n0, :n0] += e0.JtJ
+        JtJ[:, n0:, n0:] += e1.JtJ
+        Jtr = (Ja.transpose(1, 2) @ ra[..., None])[..., 0] + torch.cat([e0.Jtr, e1.Jtr], 1)
+        cost = (e0.residual**2).sum(1) + (e1.residual**2).sum(1) + (ra**2).sum(1)
+        return JtJ, Jtr, cost
+
+    JtJ, Jtr, cost = evaluate(x)
+    mu = torch.full((P,), cfg.damping, dtype=x.dtype, device=x.device)
+    eye = torch.eye(n, dtype=x.dtype, device=x.device)
+    for _ in range(cfg.iterations):
+        Am = JtJ + mu[:, None, None] * (eye + torch.diag_embed(torch.diagonal(JtJ, dim1=1, dim2=2)))
+        step = torch.linalg.solve(Am, -Jtr[..., None])[..., 0]
+        x_new = x + step
+        x_new = torch.cat([_project(arm0, t0, cfg, x_new[:, :n0]), _project(arm1, t1, cfg, x_new[:, n0:])], 1)
+        JtJ_n, Jtr_n, cost_n = evaluate(x_new)
+        better = cost_n < cost
+        x = torch.where(better[:, None], x_new, x)
+        JtJ = torch.where(better[:, None, None], JtJ_n, JtJ)
+        Jtr = torch.where(better[:, None], Jtr_n, Jtr)
+        cost = torch.where(better, cost_n, cost)
+        mu = torch.where(better, mu * 0.3, mu * 10.0).clamp(1e-9, 1e6)
+        if bool(((step.abs().amax(1) < cfg.step_tol) | (mu >= 1e6)).all()):
+            break
+    out[0][idx] = x[:, :n0]
+    out[1][idx] = x[:, n0:]
+    return out
+
+
 def _exact(arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig, x: torch.Tensor) -> ArmIKResult:
     """Residuals of the kept solutions ``x (B, n)`` with the full hand kinematics."""
     geort = cfg.mode == "geort"
@@ -611,11 +710,52 @@ def solve_ik(
         S1 = xs[1].shape[1]
         flat, clearance = _pick_pairs(score.reshape(B, -1), caps[0], caps[1], S1, cfg.max_penetration_m)
         pick = [flat // S1, flat % S1]
+    kept = [x[rows, k] for x, k in zip(xs, pick, strict=True)]
+    results, valid = _judge(problem, kept, clearance)
+    if len(xs) == 2 and cfg.arm_arm_objective and cfg.lambda_coll > 0:
+        # the arms of a pair that is otherwise valid clash: solve both on the joint objective
+        alone = (
+            results[0].reachable
+            & results[0].collision_free
+            & results[1].reachable
+            & results[1].collision_free
+        )
+        todo = alone & ~valid
+        refined = _refine_pairs(problem, kept, todo)
+        c0, c1 = (
+            _arm_arm_capsules(a, t, x[:, None])
+            for a, t, x in zip(problem.arms, problem.targets, refined, strict=True)
+        )
+        zero = torch.zeros(B, 1, dtype=torch.long, device=rows.device)
+        clearance_r = _pair_clearance(c0, c1, zero, zero)[:, 0]
+        results_r, valid_r = _judge(problem, refined, clearance_r)
+        use = todo & valid_r  # the refined pair replaces a clashing one where it is valid
+        results = tuple(_where(use, r1, r0) for r0, r1 in zip(results, results_r, strict=True))
+        clearance = torch.where(use, clearance_r, clearance)
+        valid = torch.where(use, valid_r, valid)
+    return IKResult(results, clearance, valid, time.perf_counter() - t0)
+
+
+def _judge(
+    problem: IKProblem, xs: Sequence[torch.Tensor], clearance: torch.Tensor
+) -> tuple[tuple[ArmIKResult, ...], torch.Tensor]:
+    """Exact residuals of the kept solutions ``xs[h] (B, n_h)`` and the validity (B,)."""
+    cfg = problem.config
     results = tuple(
-        _exact(arm, tg, problem.scene, cfg, x[rows, k])
-        for arm, tg, x, k in zip(problem.arms, problem.targets, xs, pick, strict=True)
+        _exact(arm, tg, problem.scene, cfg, x)
+        for arm, tg, x in zip(problem.arms, problem.targets, xs, strict=True)
     )
     valid = clearance >= -cfg.max_penetration_m
     for r in results:
         valid &= r.reachable & r.collision_free
-    return IKResult(results, clearance, valid, time.perf_counter() - t0)
+    return results, valid
+
+
+def _where(use: torch.Tensor, a: ArmIKResult, b: ArmIKResult) -> ArmIKResult:
+    """Field by field: ``a``'s rows where ``use`` (B,), ``b``'s elsewhere."""
+    out = {}
+    for f in dataclasses.fields(a):
+        va, vb = getattr(a, f.name), getattr(b, f.name)
+        m = use.reshape(-1, *([1] * (va.ndim - 1)))
+        out[f.name] = torch.where(m, va, vb)
+    return ArmIKResult(**out)
