@@ -1,7 +1,8 @@
 """Arm stage figures: GeoRT-IK on reachable targets, the wrist-only vs GeoRT-IK ablation,
 and bimanual grasp-and-lift rollouts of a box.
 
-Usage: ``OMP_NUM_THREADS=1 python benchmarks/bench_arm.py [--grasps RUN_DIR] [--n 240] [--rollouts 20]``.
+Usage: ``OMP_NUM_THREADS=1 python benchmarks/bench_arm.py [--grasps RUN_DIR] [--n 240] [--rollouts 20]
+[--workers 2] [--only-throughput]``.
 ``--grasps`` adds the ablation on optimised grasps (``synmandex grasp optimize --bimanual`` output).
 """
 
@@ -92,6 +93,76 @@ def handmade_tasks(n: int, seed: int = 0) -> tuple[ArmConfig, list, list, list, 
     return cfg, arms, [np.stack(t) for t in Ts], [np.stack(q) for q in qs], np.stack(Two), box
 
 
+def varied_tasks(n: int, seed: int = 1) -> tuple[ArmConfig, list, list, list, np.ndarray, object]:  # type: ignore[type-arg]
+    """n harder bimanual box grasps, a mix of lifts and slips: the box shifted (+-3.5 cm) and
+    turned (+-25 deg), the side squeeze placed for the unshifted box with random palm depth
+    (-20..8 mm), finger flexion (0..0.6), palm height (+-95 % of the half height) and forward
+    offset (-10..5 cm). Used to see whether a speed change moves any label."""
+    from synmandex.objects import prepare
+
+    cfg = ArmConfig()
+    lay = cfg.layout
+    arms = build_arms(lay)
+    box = prepare("box")
+    rng = np.random.default_rng(seed)
+    Ts: list[list[np.ndarray]] = [[], []]
+    qs: list[list[np.ndarray]] = [[], []]
+    Two = []
+    T_nominal = table_pose(box.stable_poses[0].T_table_object, lay.table_height, lay.object_xy, math.pi / 2)
+    half = np.abs(T_nominal[:3, :3]) @ (box.frame.dims_m / 2)
+    for _ in range(n):
+        yaw = math.pi / 2 + math.radians(rng.uniform(-25, 25))
+        xy = (lay.object_xy[0] + rng.uniform(-0.035, 0.035), lay.object_xy[1] + rng.uniform(-0.035, 0.035))
+        T, q = box_side_grasps(
+            arms, half, T_nominal, depth_m=rng.uniform(-0.02, 0.008), flex=rng.uniform(0.0, 0.6),
+            height_frac=rng.uniform(-0.95, 0.95), table_height=lay.table_height,
+            forward_m=rng.uniform(-0.1, 0.05),
+        )  # fmt: skip
+        for h in range(2):
+            Ts[h].append(T[h])
+            qs[h].append(q[h])
+        Two.append(table_pose(box.stable_poses[0].T_table_object, lay.table_height, xy, yaw))
+    return cfg, arms, [np.stack(t) for t in Ts], [np.stack(q) for q in qs], np.stack(Two), box
+
+
+def throughput(n: int, tasks: str, workers: int) -> dict[str, object]:
+    """Plan + execute n rollouts with :func:`execute_rollouts` (``workers`` processes, pool and
+    scene warmed up first); wall seconds, and the CPU seconds per rollout measured in one process."""
+    from synmandex.arm import execute_rollouts
+
+    cfg, arms, Ts, qs, Two, box = (handmade_tasks if tasks == "handmade" else varied_tasks)(n)
+    execute_rollouts(  # warm-up: pool start, scene compiled in each worker
+        plan_rollouts(arms, [T[:2] for T in Ts], [q[:2] for q in qs], Two[:2], box.sdf, cfg,  # type: ignore[attr-defined]
+                      torch.Generator().manual_seed(0)), arms, cfg.layout, box, cfg, workers,  # type: ignore[arg-type]
+    )  # fmt: skip
+    t0, c0 = time.perf_counter(), time.process_time()
+    plan = plan_rollouts(arms, Ts, qs, Two, box.sdf, cfg, torch.Generator().manual_seed(0))  # type: ignore[attr-defined]
+    t1, c1 = time.perf_counter(), time.process_time()
+    res = execute_rollouts(plan, arms, cfg.layout, box, cfg, workers)  # type: ignore[arg-type]
+    t2 = time.perf_counter()
+    c3 = time.process_time()
+    execute_rollouts(plan, arms, cfg.layout, box, cfg, 1)  # type: ignore[arg-type]
+    c4 = time.process_time()
+    labels: dict[str, int] = {}
+    for r in res:
+        labels[r.label] = labels.get(r.label, 0) + 1
+    simulated = sum(lab is None for lab in plan.label)
+    return {
+        "n": n,
+        "tasks": tasks,
+        "workers": workers,
+        "simulated": simulated,
+        "labels": labels,
+        "label_list": [r.label for r in res],
+        "plan_seconds": t1 - t0,
+        "execute_seconds": t2 - t1,
+        "rollouts_per_second": n / (t2 - t0),
+        "plan_cpu_ms_per_rollout": (c1 - c0) / n * 1e3,
+        "sim_cpu_ms_per_simulated_rollout": (c4 - c3) / max(simulated, 1) * 1e3,
+        "load_avg": os.getloadavg(),
+    }
+
+
 def rollouts(n: int, mode: str) -> dict[str, object]:
     cfg, arms, Ts, qs, Two, box = handmade_tasks(n)
     cfg = dataclasses.replace(cfg, ik=dataclasses.replace(cfg.ik, mode=mode))  # type: ignore[arg-type]
@@ -100,7 +171,7 @@ def rollouts(n: int, mode: str) -> dict[str, object]:
     t_plan = time.perf_counter() - t0
     scene = ArmScene(arm_scene_xml(arms, cfg.layout, box.convex_parts, box.mass, cfg.rollout), arms)  # type: ignore[attr-defined]
     t1 = time.perf_counter()
-    res = [execute_rollout(scene, plan, b, cfg) for b in range(n)]
+    res = [execute_rollout(scene, plan, b, cfg) for b in range(n)]  # one process, rollout by rollout
     t_exec = time.perf_counter() - t1
     labels: dict[str, int] = {}
     for r in res:
@@ -144,9 +215,17 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=240)
     ap.add_argument("--rollouts", type=int, default=20)
     ap.add_argument("--grasps", default=None)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--only-throughput", action="store_true", help="Skip the IK and ablation figures.")
     args = ap.parse_args()
     torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
     results: dict[str, object] = {"load_avg_start": os.getloadavg()}
+    results["throughput_handmade"] = throughput(max(args.rollouts, 40), "handmade", args.workers)
+    results["throughput_varied"] = throughput(max(args.rollouts, 40), "varied", args.workers)
+    if args.only_throughput:
+        results["load_avg_end"] = os.getloadavg()
+        emit("arm", results)
+        return
     results["ik_random_geort"] = ik_random(args.n, "geort")
     results["ik_random_wrist"] = ik_random(args.n, "wrist")
     results["rollouts_geort"] = rollouts(args.rollouts, "geort")

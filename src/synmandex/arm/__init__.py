@@ -26,11 +26,13 @@ if TYPE_CHECKING:
     from synmandex.arm.rollout import (
         LABELS,
         PHASES,
+        PendingRollouts,
         RolloutPlan,
         RolloutResult,
         execute_rollout,
         execute_rollouts,
         plan_rollouts,
+        submit_rollouts,
     )
     from synmandex.arm.ur5e import AnalyticIK, ArmFK, ArmSpec, load_arm_spec, ur5e_analytic_ik, ur5e_spec
 
@@ -61,6 +63,8 @@ _WHERE = {
     "execute_rollout": "rollout",
     "execute_rollouts": "rollout",
     "plan_rollouts": "rollout",
+    "PendingRollouts": "rollout",
+    "submit_rollouts": "rollout",
     "AnalyticIK": "ur5e",
     "ArmFK": "ur5e",
     "ArmSpec": "ur5e",
@@ -94,6 +98,7 @@ __all__ = [
     "IKProblem",
     "IKResult",
     "LayoutConfig",
+    "PendingRollouts",
     "RolloutConfig",
     "RolloutPlan",
     "RolloutResult",
@@ -107,6 +112,7 @@ __all__ = [
     "load_arm_spec",
     "plan_rollouts",
     "solve_ik",
+    "submit_rollouts",
     "ur5e_analytic_ik",
     "ur5e_spec",
 ]

@@ -29,6 +29,7 @@ import json
 import math
 import time
 from collections.abc import Sequence
+from concurrent.futures import Future
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -38,6 +39,7 @@ import torch
 from synmandex._io import atomic_write_bytes
 from synmandex.arm.config import ArmConfig, LayoutConfig
 from synmandex.arm.ik import (
+    ArmIKResult,
     IKResult,
     SceneGeometry,
     _arm_arm_capsules,
@@ -69,14 +71,17 @@ from synmandex.sim.scene import pose7
 __all__ = [
     "LABELS",
     "PHASES",
+    "PendingRollouts",
     "RolloutPlan",
     "RolloutResult",
+    "concat_plans",
     "execute_rollout",
     "execute_rollouts",
     "keyframes",
     "load_rollouts",
     "plan_rollouts",
     "save_rollouts",
+    "submit_rollouts",
 ]
 
 LABELS = ("success", "wrist_unreachable", "approach_collision", "arm_collision", "slip_or_object_loss")
@@ -214,6 +219,45 @@ def plan_rollouts(
     )
 
 
+def concat_plans(plans: Sequence[RolloutPlan]) -> RolloutPlan:
+    """One plan of the rollouts of ``plans``, in order (e.g. of chunks planned one by one)."""
+    if not plans:
+        raise ShapeError("concat_plans needs at least one plan")
+
+    def cat(key: str) -> tuple[np.ndarray, ...]:
+        per = [getattr(p, key) for p in plans]
+        return tuple(np.concatenate(arrs) for arrs in zip(*per, strict=True))
+
+    iks = [p.ik_grasp for p in plans]
+    arms = tuple(
+        ArmIKResult(
+            **{
+                f.name: torch.cat([getattr(ik.arms[h], f.name) for ik in iks])
+                for f in dataclasses.fields(ArmIKResult)
+            }
+        )
+        for h in range(len(iks[0].arms))
+    )
+    ik = IKResult(
+        arms,
+        torch.cat([i.arm_arm_clearance_m for i in iks]),
+        torch.cat([i.valid for i in iks]),
+        sum(i.seconds for i in iks),
+    )
+    return RolloutPlan(
+        cat("q_arm_pre"),
+        cat("q_arm_grasp"),
+        cat("q_arm_lift"),
+        cat("q_hand_open"),
+        cat("q_hand_grasp"),
+        cat("q_hand_squeeze"),
+        np.concatenate([p.T_world_object for p in plans]),
+        tuple(lab for p in plans for lab in p.label),
+        ik,
+        sum(p.seconds for p in plans),
+    )
+
+
 def _repeat_scene(scene: SceneGeometry, n: int) -> SceneGeometry:
     if scene.T_world_object is None or scene.T_world_object.ndim != 3:
         return scene
@@ -255,6 +299,73 @@ class _SceneObject(Protocol):
     def mass(self) -> MassProperties: ...
 
 
+class PendingRollouts:
+    """Rollouts submitted by :func:`submit_rollouts`; :meth:`result` waits for them."""
+
+    def __init__(
+        self,
+        out: list[RolloutResult | None],
+        todo: list[int],
+        futures: list[Future[list[RolloutResult]]] | None,
+        done: list[RolloutResult] | None,
+    ) -> None:
+        self._out, self._todo, self._futures, self._done = out, todo, futures, done
+
+    def result(self) -> list[RolloutResult]:
+        """The results in plan order (waits for the workers)."""
+        from synmandex.sim.evaluate import shutdown_pool
+
+        if self._done is None:
+            assert self._futures is not None
+            try:
+                self._done = [r for f in self._futures for r in f.result()]
+            except BaseException:
+                shutdown_pool()  # a broken or interrupted pool is not reused
+                raise
+        for b, r in zip(self._todo, self._done, strict=True):
+            self._out[b] = r
+        return [r for r in self._out if r is not None]
+
+
+def submit_rollouts(
+    plan: RolloutPlan,
+    arms: Sequence[ArmHand],
+    layout: LayoutConfig,
+    obj: _SceneObject,
+    config: ArmConfig | None = None,
+    workers: int | None = 2,
+    chunks_per_worker: int = 4,
+) -> PendingRollouts:
+    """:func:`execute_rollouts` without waiting: the rollouts run in the pool while the caller
+    goes on (e.g. plans the next object); ``.result()`` returns them. With one worker they run
+    here, before this returns."""
+    from synmandex.sim.evaluate import _pool, default_workers, shutdown_pool
+
+    cfg = config or ArmConfig()
+    n_workers = default_workers() if workers is None else max(1, int(workers))
+    names = [ArmNames.of(a) for a in arms]
+    H, J = len(names), names[0].num_hand_joints
+    out: list[RolloutResult | None] = [None if lab is None else empty_result(lab, H, J) for lab in plan.label]
+    todo = [b for b in range(plan.n) if plan.label[b] is None]
+    if not todo:
+        return PendingRollouts(out, todo, None, [])
+    xml = arm_scene_xml(arms, layout, obj.convex_parts, obj.mass, cfg.rollout)
+    kfs = [keyframes(plan, b) for b in todo]
+    if n_workers == 1:
+        return PendingRollouts(out, todo, None, run_chunk(xml, names, kfs, cfg.rollout))
+    size = max(1, math.ceil(len(todo) / (n_workers * chunks_per_worker)))
+    pool = _pool(n_workers)
+    try:
+        futures = [
+            pool.submit(run_chunk, xml, names, kfs[k : k + size], cfg.rollout)
+            for k in range(0, len(kfs), size)
+        ]
+    except BaseException:
+        shutdown_pool()
+        raise
+    return PendingRollouts(out, todo, futures, None)
+
+
 def execute_rollouts(
     plan: RolloutPlan,
     arms: Sequence[ArmHand],
@@ -272,37 +383,9 @@ def execute_rollouts(
     (:func:`~synmandex.arm.simulate.run_chunk`, torch-free). Every rollout starts from a reset
     scene, so the results depend only on the plan, the object and the config: identical for
     any number of workers and any chunking. ``workers`` None uses one per usable core, 1 runs
-    in this process.
+    in this process. :func:`submit_rollouts` is the same without waiting.
     """
-    from synmandex.sim.evaluate import _pool, default_workers, shutdown_pool
-
-    cfg = config or ArmConfig()
-    n_workers = default_workers() if workers is None else max(1, int(workers))
-    names = [ArmNames.of(a) for a in arms]
-    H, J = len(names), names[0].num_hand_joints
-    out: list[RolloutResult | None] = [None if lab is None else empty_result(lab, H, J) for lab in plan.label]
-    todo = [b for b in range(plan.n) if plan.label[b] is None]
-    if not todo:
-        return [r for r in out if r is not None]
-    xml = arm_scene_xml(arms, layout, obj.convex_parts, obj.mass, cfg.rollout)
-    kfs = [keyframes(plan, b) for b in todo]
-    if n_workers == 1 or len(todo) == 1:
-        results = run_chunk(xml, names, kfs, cfg.rollout)
-    else:
-        size = max(1, math.ceil(len(todo) / (n_workers * chunks_per_worker)))
-        pool = _pool(n_workers)
-        try:
-            futures = [
-                pool.submit(run_chunk, xml, names, kfs[k : k + size], cfg.rollout)
-                for k in range(0, len(kfs), size)
-            ]
-            results = [r for f in futures for r in f.result()]
-        except BaseException:
-            shutdown_pool()  # a broken or interrupted pool is not reused
-            raise
-    for b, r in zip(todo, results, strict=True):
-        out[b] = r
-    return [r for r in out if r is not None]
+    return submit_rollouts(plan, arms, layout, obj, config, workers, chunks_per_worker).result()
 
 
 def save_rollouts(out_dir: str | Path, results: Sequence[RolloutResult], meta: dict[str, Any]) -> None:

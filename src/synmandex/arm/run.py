@@ -2,9 +2,9 @@
 
 :func:`rollout_runs` reads run folders (``synmandex grasp optimize`` output), places each
 object on the layout's table in its most stable pose at ``object_xy``, assigns each grasp's
-hands to the layout's arms by hand name, plans every grasp of a run in one batch
-(:func:`~synmandex.arm.rollout.plan_rollouts`) and executes them in a process pool
-(:func:`~synmandex.arm.rollout.execute_rollouts`).
+hands to the layout's arms by hand name, plans the grasps of a run in chunks
+(:func:`~synmandex.arm.rollout.plan_rollouts`) and executes each chunk in a process pool
+(:func:`~synmandex.arm.rollout.submit_rollouts`) while the next is planned.
 """
 
 from __future__ import annotations
@@ -20,7 +20,14 @@ import torch
 from synmandex.arm.config import ArmConfig
 from synmandex.arm.handmade import table_pose
 from synmandex.arm.robot import build_arms
-from synmandex.arm.rollout import RolloutPlan, RolloutResult, execute_rollouts, plan_rollouts
+from synmandex.arm.rollout import (
+    PendingRollouts,
+    RolloutPlan,
+    RolloutResult,
+    concat_plans,
+    plan_rollouts,
+    submit_rollouts,
+)
 from synmandex.errors import ConfigError
 
 
@@ -41,10 +48,15 @@ def rollout_runs(
     limit: int | None = None,
     seed: int = 0,
     workers: int | None = 2,
+    chunk: int = 16,
 ) -> tuple[list[RunRollouts], float]:
     """Roll out every grasp under ``grasp_dir``; returns the per-run rollouts and the seconds.
 
-    ``workers``: simulation processes (:func:`~synmandex.arm.rollout.execute_rollouts`).
+    The grasps of a run are planned ``chunk`` at a time (one generator per run, seeded with
+    ``seed``), and each chunk is submitted to the ``workers`` simulation processes
+    (:func:`~synmandex.arm.rollout.submit_rollouts`) before the next is planned, so planning
+    and simulation overlap. Results depend on ``chunk`` (the IK's random seeds are drawn per
+    chunk), not on ``workers``.
 
     Raises:
         ConfigError: a run's hands are not the layout's (e.g. a bimanual run on ``right``).
@@ -56,7 +68,7 @@ def rollout_runs(
     lay = cfg.layout
     arms = build_arms(lay)
     t0 = time.perf_counter()
-    out = []
+    pending: list[tuple[Path, str, list[tuple[RolloutPlan, PendingRollouts]]]] = []
     for run_dir in find_runs(grasp_dir):
         run = load_run(run_dir, valid_only=False)
         obj = prepare(run.object)
@@ -71,14 +83,19 @@ def rollout_runs(
         if not records:
             continue
         order = [list(run.hands).index(a.hand.name) for a in arms]
-        T_w = [np.stack([r.hands[k].T_world_wrist_grasp for r in records]) for k in order]
-        q_h = [np.stack([r.hands[k].q_grasp for r in records]) for k in order]
-        plan = plan_rollouts(
-            arms, T_w, q_h, np.stack([r.T_world_object for r in records]), obj.sdf, cfg,
-            torch.Generator().manual_seed(seed),
-        )  # fmt: skip
-        results = tuple(execute_rollouts(plan, arms, lay, obj, cfg, workers))
-        out.append(RunRollouts(run_dir, run.object, plan, results))
+        gen = torch.Generator().manual_seed(seed)
+        parts = []
+        for k in range(0, len(records), chunk):
+            rs = records[k : k + chunk]
+            T_w = [np.stack([r.hands[i].T_world_wrist_grasp for r in rs]) for i in order]
+            q_h = [np.stack([r.hands[i].q_grasp for r in rs]) for i in order]
+            plan = plan_rollouts(arms, T_w, q_h, np.stack([r.T_world_object for r in rs]), obj.sdf, cfg, gen)
+            parts.append((plan, submit_rollouts(plan, arms, lay, obj, cfg, workers)))  # runs while we plan on
+        pending.append((run_dir, run.object, parts))
+    out = []
+    for run_dir, name, parts in pending:
+        results = tuple(r for _, p in parts for r in p.result())
+        out.append(RunRollouts(run_dir, name, concat_plans([plan for plan, _ in parts]), results))
     return out, time.perf_counter() - t0
 
 
