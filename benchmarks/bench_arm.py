@@ -125,6 +125,10 @@ def varied_tasks(n: int, seed: int = 1) -> tuple[ArmConfig, list, list, list, np
     return cfg, arms, [np.stack(t) for t in Ts], [np.stack(q) for q in qs], np.stack(Two), box
 
 
+CODES = {"success": "S", "wrist_unreachable": "W", "approach_collision": "A", "arm_collision": "C",
+         "slip_or_object_loss": "L"}  # fmt: skip
+
+
 def throughput(n: int, tasks: str, workers: int) -> dict[str, object]:
     """Plan + execute n rollouts with :func:`execute_rollouts` (``workers`` processes, pool and
     scene warmed up first); wall seconds, and the CPU seconds per rollout measured in one process."""
@@ -143,9 +147,25 @@ def throughput(n: int, tasks: str, workers: int) -> dict[str, object]:
     c3 = time.process_time()
     execute_rollouts(plan, arms, cfg.layout, box, cfg, 1)  # type: ignore[arg-type]
     c4 = time.process_time()
+    # pipelined: plan chunks of `chunk` and submit each before planning the next
+    from synmandex.arm import submit_rollouts
+
+    chunk = 10
+    t5 = time.perf_counter()
+    gen = torch.Generator().manual_seed(0)
+    pending = []
+    for k in range(0, n, chunk):
+        sl = slice(k, k + chunk)
+        p = plan_rollouts(arms, [T[sl] for T in Ts], [q[sl] for q in qs], Two[sl], box.sdf, cfg, gen)  # type: ignore[attr-defined]
+        pending.append(submit_rollouts(p, arms, cfg.layout, box, cfg, workers))  # type: ignore[arg-type]
+    piped = [r for pr in pending for r in pr.result()]
+    t6 = time.perf_counter()
     labels: dict[str, int] = {}
     for r in res:
         labels[r.label] = labels.get(r.label, 0) + 1
+    piped_labels: dict[str, int] = {}
+    for r in piped:
+        piped_labels[r.label] = piped_labels.get(r.label, 0) + 1
     simulated = sum(lab is None for lab in plan.label)
     return {
         "n": n,
@@ -153,10 +173,14 @@ def throughput(n: int, tasks: str, workers: int) -> dict[str, object]:
         "workers": workers,
         "simulated": simulated,
         "labels": labels,
-        "label_list": [r.label for r in res],
+        "label_list": "".join(CODES[r.label] for r in res),
         "plan_seconds": t1 - t0,
         "execute_seconds": t2 - t1,
         "rollouts_per_second": n / (t2 - t0),
+        "pipelined_chunk": chunk,
+        "pipelined_seconds": t6 - t5,
+        "pipelined_rollouts_per_second": n / (t6 - t5),
+        "pipelined_labels": piped_labels,
         "plan_cpu_ms_per_rollout": (c1 - c0) / n * 1e3,
         "sim_cpu_ms_per_simulated_rollout": (c4 - c3) / max(simulated, 1) * 1e3,
         "load_avg": os.getloadavg(),

@@ -14,6 +14,7 @@ from synmandex.arm import ArmConfig, build_arms, default_layout
 from synmandex.arm.handmade import box_side_grasps, table_pose
 from synmandex.arm.rollout import (
     RolloutResult,
+    concat_plans,
     execute_rollout,
     execute_rollouts,
     load_rollouts,
@@ -147,3 +148,10 @@ def test_execute_rollouts_is_deterministic_for_any_worker_count(box: PreparedObj
     assert all(_same(execute_rollout(scene, plan, b, cfg), one[b]) for b in (1, 0, 2))
     # the two box poses give different trajectories (the check above can fail)
     assert not np.array_equal(one[0].object_pose7, one[1].object_pose7)
+    # plans made in chunks join into one, in order
+    both = concat_plans([plan, plan])
+    assert both.n == 6
+    assert both.label == plan.label * 2
+    np.testing.assert_array_equal(both.q_arm_grasp[1][3:], plan.q_arm_grasp[1])
+    assert torch.equal(both.ik_grasp.valid, torch.cat([plan.ik_grasp.valid] * 2))
+    assert torch.equal(both.ik_grasp.arms[0].q_hand[:3], plan.ik_grasp.arms[0].q_hand)

@@ -2,9 +2,9 @@
 
 :func:`rollout_runs` reads run folders (``synmandex grasp optimize`` output), places each
 object on the layout's table in its most stable pose at ``object_xy``, assigns each grasp's
-hands to the layout's arms by hand name, plans the grasps of a run in chunks
-(:func:`~synmandex.arm.rollout.plan_rollouts`) and executes each chunk in a process pool
-(:func:`~synmandex.arm.rollout.submit_rollouts`) while the next is planned.
+hands to the layout's arms by hand name, plans the grasps of a run in one batch
+(:func:`~synmandex.arm.rollout.plan_rollouts`) and executes them in a process pool
+(:func:`~synmandex.arm.rollout.submit_rollouts`) while the next run is planned.
 """
 
 from __future__ import annotations
@@ -48,15 +48,16 @@ def rollout_runs(
     limit: int | None = None,
     seed: int = 0,
     workers: int | None = 2,
-    chunk: int = 16,
+    chunk: int | None = None,
 ) -> tuple[list[RunRollouts], float]:
     """Roll out every grasp under ``grasp_dir``; returns the per-run rollouts and the seconds.
 
-    The grasps of a run are planned ``chunk`` at a time (one generator per run, seeded with
-    ``seed``), and each chunk is submitted to the ``workers`` simulation processes
-    (:func:`~synmandex.arm.rollout.submit_rollouts`) before the next is planned, so planning
-    and simulation overlap. Results depend on ``chunk`` (the IK's random seeds are drawn per
-    chunk), not on ``workers``.
+    The grasps of a run are planned in one batch (or ``chunk`` at a time; one generator per
+    run, seeded with ``seed``), and each batch is submitted to the ``workers`` simulation
+    processes (:func:`~synmandex.arm.rollout.submit_rollouts`) before the next run (or chunk)
+    is planned, so planning and simulation overlap. Results depend on ``chunk`` (the IK's
+    random seeds are drawn per chunk), not on ``workers``. Small chunks cost more planning
+    (fixed per-call work) than the overlap saves on this 2-core machine (BENCHMARKS.md).
 
     Raises:
         ConfigError: a run's hands are not the layout's (e.g. a bimanual run on ``right``).
@@ -85,8 +86,9 @@ def rollout_runs(
         order = [list(run.hands).index(a.hand.name) for a in arms]
         gen = torch.Generator().manual_seed(seed)
         parts = []
-        for k in range(0, len(records), chunk):
-            rs = records[k : k + chunk]
+        step = chunk or len(records)
+        for k in range(0, len(records), step):
+            rs = records[k : k + step]
             T_w = [np.stack([r.hands[i].T_world_wrist_grasp for r in rs]) for i in order]
             q_h = [np.stack([r.hands[i].q_grasp for r in rs]) for i in order]
             plan = plan_rollouts(arms, T_w, q_h, np.stack([r.T_world_object for r in rs]), obj.sdf, cfg, gen)
