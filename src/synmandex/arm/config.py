@@ -105,6 +105,9 @@ class IKConfig(Config):
     from the grasp's joints; mode ``wrist`` fixes the hand joints and drops the keypoint term.
     Seeds: the closed-form branches of the wrist target plus ``random_seeds`` uniform draws.
     Iterations stop early once every step is below ``step_tol`` (rad) in every joint.
+    With two arms and ``arm_arm_objective``, a seed pair that is valid but for the arms
+    overlapping is solved again on both objectives plus ``lambda_coll sum relu(arm_arm_margin
+    - d_ij)^2`` over the arms' capsule pairs (``docs/arm.md``, GeoRT-IK step 5).
 
     Rejection: wrist error above ``max_wrist_pos_m`` / ``max_wrist_rot_deg``, mean keypoint
     error above ``max_keypoint_m``, a clearance below ``-max_penetration_m`` (table, object,

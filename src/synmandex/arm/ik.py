@@ -21,9 +21,13 @@ are small (``hand_delta_max``). :func:`solve_ik` then runs damped Gauss-Newton
    the loop stops early once every step is below ``step_tol``;
 4. per candidate the valid seed of lowest cost is kept; with two arms every pair of seeds is
    scored and pairs whose arms come closer than ``-max_penetration_m`` (arm capsules plus the
-   palm's) are refused (arm-arm enters at this selection, not as a gradient term);
+   palm's) are penalised (:func:`_pick_pairs`: the exact argmin, visiting pairs in score order);
 5. the kept solutions are evaluated exactly (full hand kinematics) for the reported residuals
-   and the rejection thresholds of :class:`~synmandex.arm.config.IKConfig`.
+   and the rejection thresholds of :class:`~synmandex.arm.config.IKConfig`;
+6. arm-arm term (``arm_arm_objective``): a kept pair that is valid but for its arms
+   overlapping is solved again jointly, both arms' objectives plus
+   ``lambda_coll sum relu(arm_arm_margin - d_ij)^2`` over the two arms' capsule pairs
+   (:func:`_arm_arm_terms`, :func:`_refine_pairs`); the result replaces the pair where valid.
 """
 
 from __future__ import annotations
