@@ -155,3 +155,20 @@ def test_execute_rollouts_is_deterministic_for_any_worker_count(box: PreparedObj
     np.testing.assert_array_equal(both.q_arm_grasp[1][3:], plan.q_arm_grasp[1])
     assert torch.equal(both.ik_grasp.valid, torch.cat([plan.ik_grasp.valid] * 2))
     assert torch.equal(both.ik_grasp.arms[0].q_hand[:3], plan.ik_grasp.arms[0].q_hand)
+
+
+def test_rollout_worker_side_imports_no_torch() -> None:
+    import subprocess
+    import sys
+
+    code = "; ".join(
+        [
+            "import sys, pickle",
+            "import synmandex.arm.simulate as s",
+            "from synmandex.arm.config import RolloutConfig",
+            "pickle.loads(pickle.dumps((s.run_chunk, RolloutConfig())))",
+            "print('torch' in sys.modules)",
+        ]
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
