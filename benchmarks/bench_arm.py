@@ -13,6 +13,7 @@ import dataclasses
 import math
 import os
 import time
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -65,39 +66,19 @@ def ik_random(n: int, mode: str) -> dict[str, object]:
     return box
 
 
-def handmade_tasks(n: int, seed: int = 0) -> tuple[ArmConfig, list, list, list, np.ndarray, object]:  # type: ignore[type-arg]
-    """n bimanual box grasps: the hand-made side squeeze with the box shifted (+-2 cm) and turned
-    (+-10 deg) on the table, the wrists placed for the unshifted box (realistic targeting error)."""
-    from synmandex.objects import prepare
-
-    cfg = ArmConfig()
-    lay = cfg.layout
-    arms = build_arms(lay)
-    box = prepare("box")
-    rng = np.random.default_rng(seed)
-    Ts: list[list[np.ndarray]] = [[], []]
-    qs: list[list[np.ndarray]] = [[], []]
-    Two = []
-    for _ in range(n):
-        yaw = math.pi / 2 + math.radians(rng.uniform(-10, 10))
-        xy = (lay.object_xy[0] + rng.uniform(-0.02, 0.02), lay.object_xy[1] + rng.uniform(-0.02, 0.02))
-        T_nominal = table_pose(
-            box.stable_poses[0].T_table_object, lay.table_height, lay.object_xy, math.pi / 2
-        )
-        half = np.abs(T_nominal[:3, :3]) @ (box.frame.dims_m / 2)
-        T, q = box_side_grasps(arms, half, T_nominal, table_height=lay.table_height)
-        for h in range(2):
-            Ts[h].append(T[h])
-            qs[h].append(q[h])
-        Two.append(table_pose(box.stable_poses[0].T_table_object, lay.table_height, xy, yaw))
-    return cfg, arms, [np.stack(t) for t in Ts], [np.stack(q) for q in qs], np.stack(Two), box
+Tasks = tuple[ArmConfig, list, list, list, np.ndarray, object]  # type: ignore[type-arg]
 
 
-def varied_tasks(n: int, seed: int = 1) -> tuple[ArmConfig, list, list, list, np.ndarray, object]:  # type: ignore[type-arg]
-    """n harder bimanual box grasps, a mix of lifts and slips: the box shifted (+-3.5 cm) and
-    turned (+-25 deg), the side squeeze placed for the unshifted box with random palm depth
-    (-20..8 mm), finger flexion (0..0.6), palm height (+-95 % of the half height) and forward
-    offset (-10..5 cm). Used to see whether a speed change moves any label."""
+def _box_tasks(
+    n: int,
+    seed: int,
+    shift_m: float,
+    turn_deg: float,
+    draw: Callable[[np.random.Generator], dict[str, float]],
+) -> Tasks:
+    """n bimanual side squeezes placed for the box at its nominal pose (turned 90 deg at
+    ``object_xy``), the box itself shifted by up to ``shift_m`` and turned by up to ``turn_deg``;
+    ``draw(rng)`` gives extra :func:`box_side_grasps` arguments per task."""
     from synmandex.objects import prepare
 
     cfg = ArmConfig()
@@ -111,18 +92,35 @@ def varied_tasks(n: int, seed: int = 1) -> tuple[ArmConfig, list, list, list, np
     T_nominal = table_pose(box.stable_poses[0].T_table_object, lay.table_height, lay.object_xy, math.pi / 2)
     half = np.abs(T_nominal[:3, :3]) @ (box.frame.dims_m / 2)
     for _ in range(n):
-        yaw = math.pi / 2 + math.radians(rng.uniform(-25, 25))
-        xy = (lay.object_xy[0] + rng.uniform(-0.035, 0.035), lay.object_xy[1] + rng.uniform(-0.035, 0.035))
-        T, q = box_side_grasps(
-            arms, half, T_nominal, depth_m=rng.uniform(-0.02, 0.008), flex=rng.uniform(0.0, 0.6),
-            height_frac=rng.uniform(-0.95, 0.95), table_height=lay.table_height,
-            forward_m=rng.uniform(-0.1, 0.05),
-        )  # fmt: skip
+        yaw = math.pi / 2 + math.radians(rng.uniform(-turn_deg, turn_deg))
+        xy = (
+            lay.object_xy[0] + rng.uniform(-shift_m, shift_m),
+            lay.object_xy[1] + rng.uniform(-shift_m, shift_m),
+        )
+        T, q = box_side_grasps(arms, half, T_nominal, table_height=lay.table_height, **draw(rng))
         for h in range(2):
             Ts[h].append(T[h])
             qs[h].append(q[h])
         Two.append(table_pose(box.stable_poses[0].T_table_object, lay.table_height, xy, yaw))
     return cfg, arms, [np.stack(t) for t in Ts], [np.stack(q) for q in qs], np.stack(Two), box
+
+
+def handmade_tasks(n: int, seed: int = 0) -> Tasks:
+    """n bimanual box grasps: the hand-made side squeeze with the box shifted (+-2 cm) and turned
+    (+-10 deg) on the table, the wrists placed for the unshifted box (realistic targeting error)."""
+    return _box_tasks(n, seed, 0.02, 10.0, lambda _rng: {})
+
+
+def varied_tasks(n: int, seed: int = 1) -> Tasks:
+    """n harder bimanual box grasps, a mix of lifts and slips: the box shifted (+-3.5 cm) and
+    turned (+-25 deg), the side squeeze placed for the unshifted box with random palm depth
+    (-20..8 mm), finger flexion (0..0.6), palm height (+-95 % of the half height) and forward
+    offset (-10..5 cm). Used to see whether a speed change moves any label."""
+    return _box_tasks(
+        n, seed, 0.035, 25.0,
+        lambda rng: {"depth_m": rng.uniform(-0.02, 0.008), "flex": rng.uniform(0.0, 0.6),
+                     "height_frac": rng.uniform(-0.95, 0.95), "forward_m": rng.uniform(-0.1, 0.05)},
+    )  # fmt: skip
 
 
 CODES = {"success": "S", "wrist_unreachable": "W", "approach_collision": "A", "arm_collision": "C",
