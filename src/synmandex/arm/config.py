@@ -105,6 +105,9 @@ class IKConfig(Config):
     from the grasp's joints; mode ``wrist`` fixes the hand joints and drops the keypoint term.
     Seeds: the closed-form branches of the wrist target plus ``random_seeds`` uniform draws.
     Iterations stop early once every step is below ``step_tol`` (rad) in every joint.
+    With two arms and ``arm_arm_objective``, a seed pair that is valid but for the arms
+    overlapping is solved again on both objectives plus ``lambda_coll sum relu(arm_arm_margin
+    - d_ij)^2`` over the arms' capsule pairs (``docs/arm.md``, GeoRT-IK step 5).
 
     Rejection: wrist error above ``max_wrist_pos_m`` / ``max_wrist_rot_deg``, mean keypoint
     error above ``max_keypoint_m``, a clearance below ``-max_penetration_m`` (table, object,
@@ -129,6 +132,8 @@ class IKConfig(Config):
     max_penetration_m: float = 0.002
     max_limit_slack: float = 1e-6
     step_tol: float = 1e-6
+    arm_arm_objective: bool = True
+    arm_arm_margin: float = 0.0
 
     def __post_init__(self) -> None:
         check_choice("mode", self.mode, ("geort", "wrist"))
@@ -148,6 +153,7 @@ class IKConfig(Config):
             "collision_margin",
             "max_penetration_m",
             "max_limit_slack",
+            "arm_arm_margin",
         ):
             require_non_negative(name, getattr(self, name))
 

@@ -29,32 +29,62 @@ import json
 import math
 import time
 from collections.abc import Sequence
+from concurrent.futures import Future
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
 from synmandex._io import atomic_write_bytes
-from synmandex.arm.config import ArmConfig
+from synmandex.arm.config import ArmConfig, LayoutConfig
 from synmandex.arm.ik import (
+    ArmIKResult,
     IKResult,
     SceneGeometry,
-    _arm_arm_clearance,
+    _arm_arm_capsules,
     _evaluate,
     _expand,
+    _pair_clearance,
     build_ik_problem,
     solve_ik,
 )
 from synmandex.arm.robot import ArmHand
-from synmandex.arm.scene import ArmScene
+from synmandex.arm.scene import arm_scene_xml
+from synmandex.arm.simulate import (
+    PHASES,
+    ArmNames,
+    ArmScene,
+    Keyframes,
+    RolloutResult,
+    empty_result,
+    execute_keyframes,
+    run_chunk,
+)
 from synmandex.errors import ShapeError
+from synmandex.objects.convex import ConvexPart
+from synmandex.objects.mass import MassProperties
 from synmandex.objects.sdf import SDFGrid
 from synmandex.sim.record import palm_normal_wrist, squeeze_direction
 from synmandex.sim.scene import pose7
 
+__all__ = [
+    "LABELS",
+    "PHASES",
+    "PendingRollouts",
+    "RolloutPlan",
+    "RolloutResult",
+    "concat_plans",
+    "execute_rollout",
+    "execute_rollouts",
+    "keyframes",
+    "load_rollouts",
+    "plan_rollouts",
+    "save_rollouts",
+    "submit_rollouts",
+]
+
 LABELS = ("success", "wrist_unreachable", "approach_collision", "arm_collision", "slip_or_object_loss")
-PHASES = ("approach", "close", "squeeze", "lift", "hold")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,32 +106,6 @@ class RolloutPlan:
     def n(self) -> int:
         """B."""
         return len(self.label)
-
-
-@dataclasses.dataclass(frozen=True)
-class RolloutResult:
-    """One rollout: label, lift figures and synchronised trajectories (T control steps).
-
-    ``q_arm`` (T, H, 6) and ``q_hand`` (T, H, J) are the measured joints, ``object_pose7``
-    (T, 7) the object's pose, ``t`` (T,) seconds since the approach began; ``phases`` maps
-    each phase to its ``(start, stop)`` control-step range. Rollouts rejected before
-    simulation have T = 0.
-    """
-
-    label: str
-    lift_m: float  # max over the lift and hold phases of z_t - z_0 (nan without simulation)
-    final_rise_m: float
-    held: bool
-    t: np.ndarray
-    q_arm: np.ndarray
-    q_hand: np.ndarray
-    object_pose7: np.ndarray
-    phases: dict[str, tuple[int, int]]
-
-    @property
-    def success(self) -> bool:
-        """The label is ``success``."""
-        return self.label == "success"
 
 
 def _tensor(x: np.ndarray | torch.Tensor) -> torch.Tensor:
@@ -183,10 +187,10 @@ def plan_rollouts(
         lift_ok &= (ev_l.table.reshape(B, n) >= tol).all(1)
     if len(arms) == 2:
         tol = -cfg.ik.max_penetration_m
-        da = _arm_arm_clearance(arms, tgs, paths_a)  # (B, n, n)
-        dl = _arm_arm_clearance(arms, tgs, paths_l)
-        approach_ok &= (torch.diagonal(da, dim1=1, dim2=2) >= tol).all(1)
-        lift_ok &= (torch.diagonal(dl, dim1=1, dim2=2) >= tol).all(1)
+        same = torch.arange(n)[None].expand(B, -1)  # point k of one arm's path with point k of the other's
+        for paths, ok in ((paths_a, approach_ok), (paths_l, lift_ok)):
+            c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths, strict=True))
+            ok &= (_pair_clearance(c0, c1, same, same) >= tol).all(1)
     labels: list[str | None] = []
     for b in range(B):
         if not all(bool(r.reachable[b]) for ik in (ik_g, ik_p, ik_l) for r in ik.arms):
@@ -215,23 +219,61 @@ def plan_rollouts(
     )
 
 
+def concat_plans(plans: Sequence[RolloutPlan]) -> RolloutPlan:
+    """One plan of the rollouts of ``plans``, in order (e.g. of chunks planned one by one)."""
+    if not plans:
+        raise ShapeError("concat_plans needs at least one plan")
+
+    def cat(key: str) -> tuple[np.ndarray, ...]:
+        per = [getattr(p, key) for p in plans]
+        return tuple(np.concatenate(arrs) for arrs in zip(*per, strict=True))
+
+    iks = [p.ik_grasp for p in plans]
+    arms = tuple(
+        ArmIKResult(
+            **{
+                f.name: torch.cat([getattr(ik.arms[h], f.name) for ik in iks])
+                for f in dataclasses.fields(ArmIKResult)
+            }
+        )
+        for h in range(len(iks[0].arms))
+    )
+    ik = IKResult(
+        arms,
+        torch.cat([i.arm_arm_clearance_m for i in iks]),
+        torch.cat([i.valid for i in iks]),
+        sum(i.seconds for i in iks),
+    )
+    return RolloutPlan(
+        cat("q_arm_pre"),
+        cat("q_arm_grasp"),
+        cat("q_arm_lift"),
+        cat("q_hand_open"),
+        cat("q_hand_grasp"),
+        cat("q_hand_squeeze"),
+        np.concatenate([p.T_world_object for p in plans]),
+        tuple(lab for p in plans for lab in p.label),
+        ik,
+        sum(p.seconds for p in plans),
+    )
+
+
 def _repeat_scene(scene: SceneGeometry, n: int) -> SceneGeometry:
     if scene.T_world_object is None or scene.T_world_object.ndim != 3:
         return scene
     return dataclasses.replace(scene, T_world_object=scene.T_world_object.repeat_interleave(n, 0))
 
 
-def _empty(label: str, H: int, J: int) -> RolloutResult:
-    return RolloutResult(
-        label,
-        math.nan,
-        math.nan,
-        False,
-        np.zeros(0),
-        np.zeros((0, H, 6)),
-        np.zeros((0, H, J)),
-        np.zeros((0, 7)),
-        {},
+def keyframes(plan: RolloutPlan, b: int) -> Keyframes:
+    """The keyframes of rollout ``b`` (numpy, what a worker process receives)."""
+    return Keyframes(
+        tuple(q[b] for q in plan.q_arm_pre),
+        tuple(q[b] for q in plan.q_arm_grasp),
+        tuple(q[b] for q in plan.q_arm_lift),
+        tuple(q[b] for q in plan.q_hand_open),
+        tuple(q[b] for q in plan.q_hand_grasp),
+        tuple(q[b] for q in plan.q_hand_squeeze),
+        pose7(plan.T_world_object[b]),
     )
 
 
@@ -241,68 +283,109 @@ def execute_rollout(
     """Run rollout ``b`` of ``plan`` in ``scene`` (module docstring); kinematic failures return
     their label without simulating."""
     cfg = (config or ArmConfig()).rollout
-    H = len(scene.arms)
-    J = scene.arms[0].hand.num_joints
     pre_label = plan.label[b]
     if pre_label is not None:
-        return _empty(pre_label, H, J)
-    qa_pre = [q[b] for q in plan.q_arm_pre]
-    qa_g = [q[b] for q in plan.q_arm_grasp]
-    qa_l = [q[b] for q in plan.q_arm_lift]
-    qh_o = [q[b] for q in plan.q_hand_open]
-    qh_g = [q[b] for q in plan.q_hand_grasp]
-    qh_s = [q[b] for q in plan.q_hand_squeeze]
-    scene.reset(qa_pre, qh_o, pose7(plan.T_world_object[b]))
-    dt = cfg.timestep * cfg.control_every
-    scene.step(max(1, round(0.05 / cfg.timestep)))  # let the object settle on the table
-    z0 = float(scene.object_pose7()[2])
-    schedule = [
-        ("approach", cfg.approach_s, (qa_pre, qa_g), (qh_o, qh_o)),
-        ("close", cfg.close_s, (qa_g, qa_g), (qh_o, qh_g)),
-        ("squeeze", cfg.squeeze_s, (qa_g, qa_g), (qh_g, qh_s)),
-        ("lift", cfg.lift_s, (qa_g, qa_l), (qh_s, qh_s)),
-        ("hold", cfg.hold_s, (qa_l, qa_l), (qh_s, qh_s)),
-    ]
-    ts, qas, qhs, objs = [], [], [], []
-    phases: dict[str, tuple[int, int]] = {}
-    arm_hit = approach_table = False
-    held = False
-    step = 0
-    for name, duration, (a0, a1), (h0, h1) in schedule:
-        ticks = max(1, round(duration / dt)) if duration > 0 else 0
-        start = step
-        for i in range(ticks):
-            s = (i + 1) / ticks
-            scene.set_targets(
-                [x + s * (y - x) for x, y in zip(a0, a1, strict=True)],
-                [x + s * (y - x) for x, y in zip(h0, h1, strict=True)],
-            )
-            scene.step(cfg.control_every)
-            step += 1
-            qa, qh = scene.joint_state()
-            ts.append(step * dt)
-            qas.append(np.stack(qa))
-            qhs.append(np.stack(qh))
-            objs.append(scene.object_pose7())
-            hit, table, held = scene.contact_flags()
-            arm_hit |= hit
-            approach_table |= table and name == "approach"
-        phases[name] = (start, step)
-    z = np.array([o[2] for o in objs]) - z0
-    after = z[phases["lift"][0] :]
-    lift_m = float(after.max()) if after.size else math.nan
-    final = float(z[-1])
-    if arm_hit:
-        label = "arm_collision"
-    elif approach_table:
-        label = "approach_collision"
-    elif lift_m > cfg.lift_threshold_m and final > cfg.lift_threshold_m and held:
-        label = "success"
-    else:
-        label = "slip_or_object_loss"
-    return RolloutResult(
-        label, lift_m, final, held, np.asarray(ts), np.stack(qas), np.stack(qhs), np.stack(objs), phases
-    )
+        return empty_result(pre_label, len(scene.index), scene.names[0].num_hand_joints)
+    return execute_keyframes(scene, keyframes(plan, b), cfg)
+
+
+class _SceneObject(Protocol):
+    """What :func:`execute_rollouts` needs of an object (e.g. a ``PreparedObject``)."""
+
+    @property
+    def convex_parts(self) -> Sequence[ConvexPart]: ...
+
+    @property
+    def mass(self) -> MassProperties: ...
+
+
+class PendingRollouts:
+    """Rollouts submitted by :func:`submit_rollouts`; :meth:`result` waits for them."""
+
+    def __init__(
+        self,
+        out: list[RolloutResult | None],
+        todo: list[int],
+        futures: list[Future[list[RolloutResult]]] | None,
+        done: list[RolloutResult] | None,
+    ) -> None:
+        self._out, self._todo, self._futures, self._done = out, todo, futures, done
+
+    def result(self) -> list[RolloutResult]:
+        """The results in plan order (waits for the workers)."""
+        from synmandex.sim.evaluate import shutdown_pool
+
+        if self._done is None:
+            assert self._futures is not None
+            try:
+                self._done = [r for f in self._futures for r in f.result()]
+            except BaseException:
+                shutdown_pool()  # a broken or interrupted pool is not reused
+                raise
+        for b, r in zip(self._todo, self._done, strict=True):
+            self._out[b] = r
+        return [r for r in self._out if r is not None]
+
+
+def submit_rollouts(
+    plan: RolloutPlan,
+    arms: Sequence[ArmHand],
+    layout: LayoutConfig,
+    obj: _SceneObject,
+    config: ArmConfig | None = None,
+    workers: int | None = 2,
+    chunks_per_worker: int = 4,
+) -> PendingRollouts:
+    """:func:`execute_rollouts` without waiting: the rollouts run in the pool while the caller
+    goes on (e.g. plans the next object); ``.result()`` returns them. With one worker they run
+    here, before this returns."""
+    from synmandex.sim.evaluate import _pool, default_workers, shutdown_pool
+
+    cfg = config or ArmConfig()
+    n_workers = default_workers() if workers is None else max(1, int(workers))
+    names = [ArmNames.of(a) for a in arms]
+    H, J = len(names), names[0].num_hand_joints
+    out: list[RolloutResult | None] = [None if lab is None else empty_result(lab, H, J) for lab in plan.label]
+    todo = [b for b in range(plan.n) if plan.label[b] is None]
+    if not todo:
+        return PendingRollouts(out, todo, None, [])
+    xml = arm_scene_xml(arms, layout, obj.convex_parts, obj.mass, cfg.rollout)
+    kfs = [keyframes(plan, b) for b in todo]
+    if n_workers == 1:
+        return PendingRollouts(out, todo, None, run_chunk(xml, names, kfs, cfg.rollout))
+    size = max(1, math.ceil(len(todo) / (n_workers * chunks_per_worker)))
+    pool = _pool(n_workers)
+    try:
+        futures = [
+            pool.submit(run_chunk, xml, names, kfs[k : k + size], cfg.rollout)
+            for k in range(0, len(kfs), size)
+        ]
+    except BaseException:
+        shutdown_pool()
+        raise
+    return PendingRollouts(out, todo, futures, None)
+
+
+def execute_rollouts(
+    plan: RolloutPlan,
+    arms: Sequence[ArmHand],
+    layout: LayoutConfig,
+    obj: _SceneObject,
+    config: ArmConfig | None = None,
+    workers: int | None = 2,
+    chunks_per_worker: int = 4,
+) -> list[RolloutResult]:
+    """Execute every rollout of ``plan`` (all of one object); results in plan order.
+
+    The scene's MJCF is built once here; with ``workers`` > 1 the rollouts that reach
+    simulation go in about ``workers * chunks_per_worker`` chunks to the persistent spawn pool
+    of :mod:`synmandex.sim.evaluate`, whose workers compile the scene once each
+    (:func:`~synmandex.arm.simulate.run_chunk`, torch-free). Every rollout starts from a reset
+    scene, so the results depend only on the plan, the object and the config: identical for
+    any number of workers and any chunking. ``workers`` None uses one per usable core, 1 runs
+    in this process. :func:`submit_rollouts` is the same without waiting.
+    """
+    return submit_rollouts(plan, arms, layout, obj, config, workers, chunks_per_worker).result()
 
 
 def save_rollouts(out_dir: str | Path, results: Sequence[RolloutResult], meta: dict[str, Any]) -> None:
