@@ -12,17 +12,15 @@ BENCH_OUT ?= bench_out
 env:
 	@bash tools/bootstrap.sh
 
-# Until the generation job lands, the demo runs the furthest working stages and says so.
+# The main job on built-in data: four library objects, both hands on UR5e arms, human prior.
+DEMO_OBJECTS ?= box,mug,bottle,apple
+DEMO_SEEDS ?= 48
 demo: env
 	@mkdir -p $(DEMO_OUT)
-	@echo "synmandex demo: 'synmandex generate' is not built yet (README, Status); running the furthest working"
-	@echo "stages on a built-in mug: grasp optimisation from random seeds, then MuJoCo six-direction validation."
-	$(BIN)/synmandex objects render mug --out $(DEMO_OUT)/mug.png
-	$(BIN)/synmandex grasp optimize --object mug --seeds 32 --out $(DEMO_OUT)/grasp/mug --json | tee $(DEMO_OUT)/grasp_report.json
-	$(BIN)/synmandex sim validate $(DEMO_OUT)/grasp --protocol six-dir --json | tee $(DEMO_OUT)/sim_report.json
-	$(BIN)/synmandex prior sample --object mug -n 240 --out $(DEMO_OUT)/prior/mug --json | tee $(DEMO_OUT)/prior_report.json
-	@echo "demo: wrote $(DEMO_OUT)/grasp/mug (grasps.npz, summary.json), grasp_report.json, sim_report.json, mug.png,"
-	@echo "      prior/mug.npz (240 human pre-grasps from the shipped prior), prior_report.json"
+	@rm -rf $(DEMO_OUT)/run
+	$(BIN)/synmandex generate --objects $(DEMO_OBJECTS) --mode bimanual --prior human --seeds $(DEMO_SEEDS) --out $(DEMO_OUT)/run
+	$(BIN)/synmandex dataset validate $(DEMO_OUT)/run
+	@echo "demo: dataset $(DEMO_OUT)/run/dataset.zarr; report $(DEMO_OUT)/run/report.html (and report.json)"
 
 lint: env
 	$(BIN)/ruff check src tests benchmarks

@@ -174,17 +174,19 @@ def test_sigkill_then_resume_equals_an_uninterrupted_pooled_run(tmp_path: Path) 
         "--workers", "1", "--no-html", "--out", str(run),
     ]  # fmt: skip
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    log = (tmp_path / "killed.log").open("w")
+    proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
     objs = run / "dataset.zarr" / "objects"
     deadline = time.time() + 600
     while time.time() < deadline and proc.poll() is None:
-        if objs.is_dir() and any(not p.name.startswith(".") for p in objs.iterdir()):
+        if objs.is_dir() and any(p.is_dir() and not p.name.startswith(".") for p in objs.iterdir()):
             break
         time.sleep(0.2)
-    assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""
+    assert proc.poll() is None, (tmp_path / "killed.log").read_text()
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
-    first = {p.name for p in objs.iterdir() if not p.name.startswith(".")}
+    log.close()
+    first = {p.name for p in objs.iterdir() if p.is_dir() and not p.name.startswith(".")}
     assert len(first) == 1
     with pytest.raises(ConfigError, match="--resume"):
         generate(objects, cfg, run, workers=1, html=False)

@@ -419,17 +419,10 @@ def _arm(
 def _execute(
     plan: RolloutPlan, arms: Sequence[Any], obj: PreparedObject, acfg: Any, workers: int
 ) -> list[RolloutResult]:
-    """Every rollout of ``plan`` in order (the arm stage's batched runner when it has one)."""
-    import synmandex.arm as arm_stage
+    """Every rollout of ``plan``, in plan order (the same for any number of workers)."""
+    from synmandex.arm.rollout import execute_rollouts
 
-    runner = getattr(arm_stage, "execute_rollouts", None)
-    if runner is not None:
-        return list(runner(plan, arms, acfg.layout, obj, acfg, workers=workers))
-    from synmandex.arm.rollout import execute_rollout
-    from synmandex.arm.scene import ArmScene, arm_scene_xml
-
-    scene = ArmScene(arm_scene_xml(arms, acfg.layout, obj.convex_parts, obj.mass, acfg.rollout), arms)
-    return [execute_rollout(scene, plan, b, acfg) for b in range(plan.n)]
+    return execute_rollouts(plan, arms, acfg.layout, obj, acfg, workers=workers)
 
 
 def _reorder(r: RolloutResult, order: list[int]) -> RolloutResult:

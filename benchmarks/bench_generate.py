@@ -1,0 +1,96 @@
+"""The prior ablation of ``synmandex generate`` (issue [generate]), printed as JSON.
+
+One instance of each class of the paper's manifest (``build_manifest()``, the first instance
+per class: 25 objects), the same budget (seeds, iterations, mode) for ``--prior human``,
+``random`` and ``retarget-only``. Per prior: the funnel and, over the candidates that reached
+grounding, FC %, contact %, penetration; IK % and lift % over all proposals and over the
+stage before; wall seconds. Runs resume (``--out`` keeps them), so an interrupted benchmark
+continues where it stopped.
+
+    OMP_NUM_THREADS=1 python benchmarks/bench_generate.py --seeds 24 --out bench_out/generate
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from _common import machine
+
+
+def rows(run: Path) -> dict[str, Any]:
+    from synmandex.dataset import open_dataset
+    from synmandex.dataset.schema import funnel_counts
+
+    ds = open_dataset(run)
+    entries = [ds.entry(n) for n in ds.objects]
+    labels = np.concatenate([e.first_failed for e in entries])
+    f = funnel_counts(labels)
+    g1 = np.concatenate([e.metrics["g1"] for e in entries])
+    pen = np.concatenate([e.metrics["pen_mm"] for e in entries])
+    links = np.concatenate([e.metrics["n_contact_links"] for e in entries])
+    ok = np.isfinite(g1)  # candidates that reached grounding
+
+    def pct(a: float, b: float) -> float | None:
+        return round(100.0 * a / b, 2) if b else None
+
+    return {
+        "objects": len(entries),
+        "object_seconds_sum": round(sum(float(e.provenance["seconds"]["total"]) for e in entries), 1),
+        "funnel": f,
+        "fc_pct": pct(float((g1[ok] > 0).sum()), float(ok.sum())),
+        "contact_pct": pct(float((links[ok] >= 3).sum()), float(ok.sum())),
+        "pen_median_mm": round(float(np.median(pen[ok])), 3) if ok.any() else None,
+        "pen_mean_mm": round(float(np.mean(pen[ok])), 3) if ok.any() else None,
+        "grounded_pct": pct(f["grounded"], f["proposals"]),
+        "stable_pct": pct(f["stable"], f["proposals"]),
+        "ik_pct": pct(f["ik_valid"], f["proposals"]),
+        "ik_of_stable_pct": pct(f["ik_valid"], f["stable"]),
+        "lift_pct": pct(f["lift_admitted"], f["proposals"]),
+        "lift_of_ik_pct": pct(f["lift_admitted"], f["ik_valid"]),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=24)
+    ap.add_argument("--iterations", type=int, default=None)
+    ap.add_argument("--mode", default="bimanual")
+    ap.add_argument("--classes", type=int, default=25)
+    ap.add_argument("--priors", default="human,random,retarget-only")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=Path("bench_out/generate"))
+    args = ap.parse_args()
+
+    from synmandex.objects.manifest import build_manifest
+    from synmandex.pipeline.config import GenerateConfig
+    from synmandex.pipeline.run import generate
+
+    first: dict[str, str] = {}
+    for e in build_manifest().entries:
+        first.setdefault(e.class_name, e.name)
+    objects = [first[c] for c in sorted(first)][: args.classes]
+    out: dict[str, Any] = {"machine": machine(), "objects": objects, "seeds": args.seeds, "mode": args.mode}
+    for prior in args.priors.split(","):
+        cfg = GenerateConfig(mode=args.mode, prior=prior, seeds=args.seeds)  # type: ignore[arg-type]
+        if args.iterations is not None:
+            g = cfg.grasp
+            opt = dataclasses.replace(g.optimizer, iterations=args.iterations)
+            cfg = dataclasses.replace(cfg, grasp=dataclasses.replace(g, optimizer=opt))
+        run = args.out / prior
+        t0 = time.perf_counter()
+        s = generate(objects, cfg, run, resume=True, workers=args.workers, html=False)
+        out[prior] = rows(run) | {"seconds_this_call": round(time.perf_counter() - t0, 1),
+                                  "resumed_objects": len(s.skipped)}  # fmt: skip
+        print(json.dumps({prior: out[prior]}), flush=True)
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
