@@ -155,12 +155,14 @@ def bench_cmd(
         Path | None, typer.Option("--checkpoint", help="GeoRT checkpoint; default: shipped.")
     ] = None,
     limit: Annotated[int | None, typer.Option("--limit", min=1, help="Use the first N frames only.")] = None,
+    repeats: Annotated[int, typer.Option("--repeats", min=1, help="Timed calls; report the fastest.")] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
 ) -> None:
     """Retarget every frame in one batch and report accuracy, pinch, self-collision and speed.
 
     JSON keys: n, fingertip_err_mm, fingertip_err_p95_mm, geort_fingertip_err_mm, pinch_pairs,
-    pinch_ok_frac, self_collision_frac, self_collision_open_frac, frames_per_second, seconds.
+    pinch_ok_frac, self_collision_frac, self_collision_open_frac, frames_per_second, seconds,
+    cpu_seconds, frames_per_second_with_diagnostics, repeats.
     """
     from synmandex.human.keypoints import load_keypoints
     from synmandex.retarget.evaluate import bench_frames
@@ -169,7 +171,7 @@ def bench_cmd(
     data = load_keypoints(frames)
     if limit is not None:
         data = data[:limit]
-    rep = dataclasses.asdict(bench_frames(model, gmap, data))  # type: ignore[arg-type]
+    rep = dataclasses.asdict(bench_frames(model, gmap, data, repeats=repeats))  # type: ignore[arg-type]
     if as_json:
         typer.echo(json.dumps(rep, indent=2))
         return

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import torch
 
+from synmandex.errors import ConfigError
 from synmandex.hands.model import HandModel
 from synmandex.human.keypoints import check_keypoints
 from synmandex.retarget.correspondence import correspondence
@@ -33,8 +35,14 @@ class BenchReport:
         pinch_ok_frac: fraction of them with robot tips < 2.5 cm apart (1.0 when none).
         self_collision_frac: frames whose retargeted pose has a capsule pair overlapping.
         self_collision_open_frac: the same for the relaxed (open) pre-grasp.
-        frames_per_second: n / wall time of :func:`retarget_keypoints`.
+        frames_per_second: n / ``RetargetResult.seconds`` (the retargeting; best of the
+            repeats).
         seconds: that wall time.
+        cpu_seconds: process CPU time of the same call.
+        frames_per_second_with_diagnostics: n / (``seconds`` + ``seconds_diagnostics``), the
+            rate when the fingertip errors and the hand's own self-collision check are
+            computed too.
+        repeats: timed calls (the figures are those of the fastest).
     """
 
     n: int
@@ -47,6 +55,9 @@ class BenchReport:
     self_collision_open_frac: float
     frames_per_second: float
     seconds: float
+    cpu_seconds: float
+    frames_per_second_with_diagnostics: float
+    repeats: int
 
 
 def pinch_ok(frames: torch.Tensor, result: RetargetResult, hand: HandModel) -> tuple[int, float]:
@@ -63,24 +74,38 @@ def pinch_ok(frames: torch.Tensor, result: RetargetResult, hand: HandModel) -> t
 
 
 def bench_frames(
-    hand: HandModel, gmap: GeoRTMap, frames: torch.Tensor, config: RetargetConfig | None = None
+    hand: HandModel,
+    gmap: GeoRTMap,
+    frames: torch.Tensor,
+    config: RetargetConfig | None = None,
+    repeats: int = 1,
 ) -> BenchReport:
     """Retarget ``frames`` (N, 21, 3) in one batch and measure it (:class:`BenchReport`).
 
-    A warm-up call on the first 4 frames builds the per-hand caches (the solver's capsule
-    pairs) first, so ``frames_per_second`` is the steady-state throughput.
+    A warm-up call on the first 4 frames builds the per-hand caches (the solver's buffers
+    and capsule pairs) first, so ``frames_per_second`` is the steady-state throughput; with
+    ``repeats`` > 1 the fastest of that many calls is reported (the results are identical:
+    the solve is deterministic).
     """
     check_keypoints(frames, "frames")
+    if not (isinstance(repeats, int) and repeats >= 1):
+        raise ConfigError(f"repeats must be an integer >= 1, got repeats={repeats!r}")
     cfg = config or RetargetConfig()
     retarget_keypoints(hand, gmap, frames[:4], cfg)
-    res = retarget_keypoints(hand, gmap, frames, cfg)
+    runs = []
+    for _ in range(repeats):
+        c0 = time.process_time()
+        r = retarget_keypoints(hand, gmap, frames, cfg)
+        runs.append((r, time.process_time() - c0))
+    res, cpu = min(runs, key=lambda rc: rc[0].seconds)
     seed_only = retarget_keypoints(
         hand, gmap, frames, dataclasses.replace(cfg, iterations=0, lambda_self=0.0)
     )
     n_pinch, ok = pinch_ok(frames, res, hand)
     err = res.fingertip_err_m * 1000.0
+    n = int(frames.shape[0])
     return BenchReport(
-        n=int(frames.shape[0]),
+        n=n,
         fingertip_err_mm=round(float(err.mean()), 3),
         fingertip_err_p95_mm=round(float(torch.quantile(err, 0.95)), 3),
         geort_fingertip_err_mm=round(float(seed_only.fingertip_err_m.mean() * 1000.0), 3),
@@ -88,6 +113,9 @@ def bench_frames(
         pinch_ok_frac=round(ok, 4),
         self_collision_frac=round(float((res.self_distance_m < 0).float().mean()), 4),
         self_collision_open_frac=round(float((res.self_distance_open_m < 0).float().mean()), 4),
-        frames_per_second=round(frames.shape[0] / res.seconds, 1),
-        seconds=round(res.seconds, 3),
+        frames_per_second=round(n / res.seconds, 1),
+        seconds=round(res.seconds, 4),
+        cpu_seconds=round(cpu, 4),
+        frames_per_second_with_diagnostics=round(n / (res.seconds + res.seconds_diagnostics), 1),
+        repeats=repeats,
     )

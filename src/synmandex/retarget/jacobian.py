@@ -1,4 +1,9 @@
-"""Analytic keypoint Jacobians of a robot hand, for the Levenberg-Marquardt retargeting solve.
+"""Batched kinematics and analytic Jacobians of a robot hand for the retargeting solve.
+
+Everything here keeps the batch **innermost** (``(..., 3, B)``, the layout of
+:func:`synmandex.hands.kinematics.forward_kinematics_soa`), so each step is a long
+vectorised loop over frames; the solver transposes once, to ``(B, rows, D)``, for the
+normal equations.
 
 For a revolute joint j with world axis ``a_j`` through the point ``o_j`` and a point ``p`` on
 a link below it, ``dp/dq_j = a_j x (p - o_j)``; for a prismatic joint ``dp/dq_j = a_j``; zero
@@ -15,12 +20,16 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from synmandex.geometry import make_transform
+from synmandex.hands import collision as col
+from synmandex.hands.kinematics import KinematicBuffers, build_kinematic_buffers, forward_kinematics_soa
 from synmandex.hands.model import HandModel
 
 
 class JointBuffers(NamedTuple):
-    """Per-joint constants of a hand (J joints, L links, N keypoints)."""
+    """Per-hand constants of the solve (J joints, L links, N keypoints, C capsules)."""
 
+    kin: KinematicBuffers
     child: torch.Tensor  # (J,) long, child link of each joint
     axis_child: torch.Tensor  # (J, 3) joint axis in the child frame
     origin_child: torch.Tensor  # (J, 3) joint origin in the child frame
@@ -28,10 +37,37 @@ class JointBuffers(NamedTuple):
     below: torch.Tensor  # (J, L) bool: link l moves with joint j
     keypoint_link: torch.Tensor  # (N,) long
     keypoint_offset: torch.Tensor  # (N, 3) in the keypoint's link frame
+    capsule_link: torch.Tensor  # (C,) long
+    capsule_a: torch.Tensor  # (C, 3) first endpoint in the capsule's link frame
+    capsule_d: torch.Tensor  # (C, 3) axis b - a in the link frame
+    capsule_radius: torch.Tensor  # (C,)
+
+    def to(self, device: torch.device | str, dtype: torch.dtype) -> JointBuffers:
+        """The same buffers on ``device``, floating tensors cast to ``dtype``."""
+
+        def f(t: torch.Tensor) -> torch.Tensor:
+            return t.to(device=device, dtype=dtype) if t.is_floating_point() else t.to(device)
+
+        return JointBuffers(self.kin.to(device, dtype), *(f(t) for t in self[1:]))
 
 
-def joint_buffers(hand: HandModel) -> JointBuffers:
-    """Build :class:`JointBuffers` (float64, CPU) from the hand's kinematic tree and YAML."""
+def joint_buffers(
+    hand: HandModel, dtype: torch.dtype = torch.float64, device: torch.device | str = "cpu"
+) -> JointBuffers:
+    """:class:`JointBuffers` of ``hand`` from its kinematic tree, YAML and capsules (cached)."""
+    key = (id(hand), dtype, str(device))
+    if key not in _BUFFER_CACHE:
+        base = (id(hand), torch.float64, "cpu")
+        if base not in _BUFFER_CACHE:
+            _BUFFER_CACHE[base] = _build_joint_buffers(hand)
+        _BUFFER_CACHE[key] = _BUFFER_CACHE[base].to(device, dtype)
+    return _BUFFER_CACHE[key]
+
+
+_BUFFER_CACHE: dict[tuple[int, torch.dtype, str], JointBuffers] = {}
+
+
+def _build_joint_buffers(hand: HandModel) -> JointBuffers:
     L = hand.num_links
     parent = [-1] * L
     for jt in hand.tree.joints:
@@ -52,7 +88,15 @@ def joint_buffers(hand: HandModel) -> JointBuffers:
                 k = parent[k]
             row[lk] = k == c
         below.append(row)
+    # capsules in their link frames, from one posed hand: a_link = R^T (a - t)
+    fk = hand.forward_kinematics(hand.q_open[None].to(torch.float64))
+    caps = hand.capsules(fk)
+    T = fk.T_world_link[0, caps.link_index]  # (C, 4, 4)
+    R_t = T[:, :3, :3].transpose(1, 2)  # (C, 3, 3)
+    a_link = (R_t @ (caps.a[0] - T[:, :3, 3])[..., None]).squeeze(-1)  # (C, 3)
+    d_link = (R_t @ (caps.b[0] - caps.a[0])[..., None]).squeeze(-1)  # (C, 3)
     return JointBuffers(
+        kin=build_kinematic_buffers(hand.tree, hand.joint_names).to("cpu", torch.float64),
         child=torch.tensor(child, dtype=torch.long),
         axis_child=torch.tensor(np.array(axis_c)),
         origin_child=torch.tensor(np.array(origin_c)),
@@ -60,44 +104,78 @@ def joint_buffers(hand: HandModel) -> JointBuffers:
         below=torch.tensor(np.array(below)),
         keypoint_link=torch.tensor([hand.link_index(k.link) for k in hand.spec.keypoints], dtype=torch.long),
         keypoint_offset=torch.tensor([list(k.offset) for k in hand.spec.keypoints], dtype=torch.float64),
+        capsule_link=caps.link_index.clone(),
+        capsule_a=a_link,
+        capsule_d=d_link,
+        capsule_radius=caps.radius.to(torch.float64).clone(),
     )
 
 
-def keypoint_jacobian(
-    T_world_link: torch.Tensor,
-    points: torch.Tensor,
-    point_link: torch.Tensor,
-    buf: JointBuffers,
-    per_row: bool = False,
+def link_poses(buf: JointBuffers, q: torch.Tensor, R: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """Posed links ``(L, 3, 4, B)`` (affine top rows, batch innermost) for joints ``q (B, J)``
+    and the wrist pose ``R (B, 3, 3)``, ``t (B, 3)``; no limit checks."""
+    return forward_kinematics_soa(q, buf.kin, make_transform(R, t))
+
+
+def points_on_links(T: torch.Tensor, link: torch.Tensor, offset: torch.Tensor) -> torch.Tensor:
+    """Points ``offset (P, 3)`` fixed to links ``link (P,)`` posed by ``T (L, 3, 4, B)``: (P, 3, B)."""
+    Tl = T.index_select(0, link)  # (P, 3, 4, B)
+    out = torch.addcmul(Tl[:, :, 3], Tl[:, :, 0], offset[:, 0, None, None])  # (P, 3, B)
+    out.addcmul_(Tl[:, :, 1], offset[:, 1, None, None])
+    return out.addcmul_(Tl[:, :, 2], offset[:, 2, None, None])
+
+
+def rotate_on_links(T: torch.Tensor, link: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Directions ``v (P, 3)`` fixed to links ``link (P,)`` rotated by ``T (L, 3, 4, B)``: (P, 3, B)."""
+    Tl = T.index_select(0, link)  # (P, 3, 4, B)
+    out = Tl[:, :, 0] * v[:, 0, None, None]  # (P, 3, B)
+    out.addcmul_(Tl[:, :, 1], v[:, 1, None, None])
+    return out.addcmul_(Tl[:, :, 2], v[:, 2, None, None])
+
+
+def joint_axes(T: torch.Tensor, buf: JointBuffers) -> tuple[torch.Tensor, torch.Tensor]:
+    """World joint axes ``a`` and origins ``o``, each (J, 3, B), from the posed child links."""
+    return rotate_on_links(T, buf.child, buf.axis_child), points_on_links(T, buf.child, buf.origin_child)
+
+
+def point_jacobian(
+    points: torch.Tensor, mask: torch.Tensor, a: torch.Tensor, o: torch.Tensor, revolute: torch.Tensor
 ) -> torch.Tensor:
-    """``d points / d q``: (B, M, 3, J).
+    """``d points / d q``, batch first: (B, J, 3, P), ``[b, j, :, p] = a_j x (x_p - o_j)``.
 
     Args:
-        T_world_link: (B, L, 4, 4) posed links (``HandFK.T_world_link``).
-        points: (B, M, 3) world points, each fixed to link ``point_link[m]``.
-        point_link: (M,) long, or (B,) with ``per_row`` (M = 1: one link per row).
-        buf: :func:`joint_buffers` of the hand.
-        per_row: ``point_link`` gives the link of each row's single point.
+        points: (B, 3, P) world points, each fixed to one link.
+        mask: (J, P) or (B, J, P), 1 where the point's link moves with joint j, else 0.
+        a, o: (B, J, 3) world joint axes and origins (:func:`joint_axes`, permuted).
+        revolute: (J,) bool (prismatic columns are ``a_j``).
+
+    Steps: ``a_j x x_p = [a_j]_x x_p`` as three broadcast multiply-adds over the components
+    of ``x_p``, minus ``a_j x o_j``; then the mask.
     """
-    dt, dev = T_world_link.dtype, T_world_link.device
-    Tc = T_world_link[:, buf.child.to(dev)]  # (B, J, 4, 4)
-    Rc, pc = Tc[..., :3, :3], Tc[..., :3, 3]  # (B, J, 3, 3), (B, J, 3)
-    a = (Rc @ buf.axis_child.to(dev, dt)[None, :, :, None]).squeeze(-1)  # (B, J, 3)
-    o = pc + (Rc @ buf.origin_child.to(dev, dt)[None, :, :, None]).squeeze(-1)  # (B, J, 3)
-    diff = points[:, :, None] - o[:, None]  # (B, M, J, 3)
-    a_b = a[:, None].expand_as(diff)  # (B, M, J, 3)
-    rev = buf.revolute.to(dev)[None, None, :, None]  # (1, 1, J, 1)
-    col = torch.where(rev, torch.linalg.cross(a_b, diff, dim=-1), a_b)  # (B, M, J, 3)
-    if per_row:
-        mask = buf.below.to(dev)[:, point_link.to(dev)].T[:, None]  # (B, 1, J)
-    else:
-        mask = buf.below.to(dev)[:, point_link.to(dev)].T[None]  # (1, M, J)
-    col = col * mask[..., None].to(dt)
-    return col.transpose(2, 3)  # (B, M, 3, J)
+    ax, ay, az = a.unbind(-1)  # (B, J)
+    zero = torch.zeros_like(ax)
+    a_hat = torch.stack([zero, -az, ay, az, zero, -ax, -ay, ax, zero], -1).view(*a.shape, 3)  # (B, J, 3, 3)
+    out = torch.linalg.cross(a, o, dim=-1).neg_()[..., None]  # (B, J, 3, 1)
+    out = out + a_hat[..., 0, None] * points[:, None, 0:1]  # (B, J, 3, P)
+    out.addcmul_(a_hat[..., 1, None], points[:, None, 1:2])
+    out.addcmul_(a_hat[..., 2, None], points[:, None, 2:3])
+    if not bool(revolute.all()):
+        out = torch.where(revolute[None, :, None, None], out, a[..., None].expand_as(out))
+    m = mask[None, :, None] if mask.ndim == 2 else mask[:, :, None]  # (1 | B, J, 1, P)
+    jac: torch.Tensor = out.mul_(m)
+    return jac
+
+
+def capsule_axes(T: torch.Tensor, buf: JointBuffers) -> tuple[torch.Tensor, torch.Tensor]:
+    """Posed capsule start points and axes ``b - a``, each (C, 3, B)."""
+    return (
+        points_on_links(T, buf.capsule_link, buf.capsule_a),
+        rotate_on_links(T, buf.capsule_link, buf.capsule_d),
+    )
 
 
 class CapsulePairs(NamedTuple):
-    """Capsule pairs of the hand's self-collision link pairs (every capsule pair of each)."""
+    """Capsule pairs of the hand's self-collision link pairs that can come close."""
 
     i: torch.Tensor  # (S,) long capsule index
     j: torch.Tensor  # (S,) long capsule index
@@ -127,14 +205,16 @@ def capsule_pairs(
                 ii.append(x)
                 jj.append(y)
     i, j = torch.tensor(ii, dtype=torch.long), torch.tensor(jj, dtype=torch.long)
+    every = CapsulePairs(i, j, cap_link[i], cap_link[j])
+    buf = joint_buffers(hand)
     gen = torch.Generator().manual_seed(seed)
     q = torch.cat([hand.q_open[None], hand.sample_q(samples, gen)])  # (S + 1, J)
     best = torch.full((len(ii),), float("inf"), dtype=torch.float64)
-    for chunk in torch.split(q, 256):
-        caps = hand.capsules(hand.forward_kinematics(chunk))
-        ci, cj = segment_closest_points(caps.a[:, i], caps.b[:, i], caps.a[:, j], caps.b[:, j])
-        d = (ci - cj).norm(dim=-1) - caps.radius[i] - caps.radius[j]  # (s, P)
-        best = torch.minimum(best, d.min(dim=0).values)
+    for chunk in torch.split(q, 512):
+        n = chunk.shape[0]
+        T = link_poses(buf, chunk, torch.eye(3, dtype=chunk.dtype).expand(n, 3, 3), chunk.new_zeros(n, 3))
+        d = pair_distance(*capsule_axes(T, buf), every, buf.capsule_radius)  # (P, s)
+        best = torch.minimum(best, d.amin(dim=1))
     keep = best < margin_m
     out = CapsulePairs(i[keep], j[keep], cap_link[i[keep]], cap_link[j[keep]])
     _PAIR_CACHE[key] = out
@@ -144,24 +224,34 @@ def capsule_pairs(
 _PAIR_CACHE: dict[tuple[int, int, float, int], CapsulePairs] = {}
 
 
+def pair_distance(
+    a: torch.Tensor, d: torch.Tensor, pairs: CapsulePairs, radius: torch.Tensor
+) -> torch.Tensor:
+    """Signed distances (S, B) of the capsule ``pairs`` posed as ``a``, ``d`` (C, 3, B)
+    (:func:`capsule_axes`) with radii ``radius (C,)``; negative: overlap."""
+    i, j = pairs.i.to(a.device), pairs.j.to(a.device)
+    n = col.capsule_pair_distance_soa(a, d, a, d, i, j)  # (S, B)
+    return n - (radius[i] + radius[j])[:, None]
+
+
 def segment_closest_points(
-    p0: torch.Tensor, p1: torch.Tensor, q0: torch.Tensor, q1: torch.Tensor
+    p0: torch.Tensor, p1: torch.Tensor, q0: torch.Tensor, q1: torch.Tensor, dim: int = -1
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Closest points of segments ``[p0, p1]`` and ``[q0, q1]`` (each (..., 3)).
+    """Closest points of segments ``[p0, p1]`` and ``[q0, q1]`` (each with 3 components on ``dim``).
 
     Steps (Ericson, *Real-Time Collision Detection*, 5.1.9): minimise over ``s, t in [0, 1]``;
     ``s`` from the unconstrained solution clamped, ``t`` from ``s`` clamped, ``s`` again from
     the clamped ``t``. Degenerate (point) segments are handled by the clamps.
 
     Returns:
-        ``(c_p, c_q)``, each (..., 3).
+        ``(c_p, c_q)``, each shaped like ``p0``.
     """
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a = (d1 * d1).sum(-1)
-    e = (d2 * d2).sum(-1)
-    f = (d2 * r).sum(-1)
-    c = (d1 * r).sum(-1)
-    b = (d1 * d2).sum(-1)
+    a = (d1 * d1).sum(dim)
+    e = (d2 * d2).sum(dim)
+    f = (d2 * r).sum(dim)
+    c = (d1 * r).sum(dim)
+    b = (d1 * d2).sum(dim)
     tiny = 1e-12
     denom = a * e - b * b
     s = torch.where(denom > tiny, ((b * f - c * e) / denom.clamp_min(tiny)).clamp(0, 1), torch.zeros_like(a))
@@ -174,4 +264,4 @@ def segment_closest_points(
     t_c = torch.where(q_point, torch.zeros_like(t_c), t_c)
     s = torch.where(p_point, torch.zeros_like(s), s)
     t_c = torch.where(p_point & ~q_point, (f / e.clamp_min(tiny)).clamp(0, 1), t_c)
-    return p0 + d1 * s[..., None], q0 + d2 * t_c[..., None]
+    return p0 + d1 * s.unsqueeze(dim), q0 + d2 * t_c.unsqueeze(dim)

@@ -36,8 +36,8 @@ import torch
 
 from synmandex.config import Config, require_in_range, require_non_negative, require_positive
 from synmandex.errors import ConfigError
-from synmandex.geometry import hat, make_transform, so3_exp
-from synmandex.hands.model import HandFK, HandModel
+from synmandex.geometry import make_transform, so3_exp
+from synmandex.hands.model import HandModel
 from synmandex.human.keypoints import check_keypoints
 from synmandex.retarget.correspondence import (
     PALM_FRAME_POINTS,
@@ -52,9 +52,14 @@ from synmandex.retarget.geort import GeoRTMap, robot_palm_rotation
 from synmandex.retarget.jacobian import (
     CapsulePairs,
     JointBuffers,
+    capsule_axes,
     capsule_pairs,
+    joint_axes,
     joint_buffers,
-    keypoint_jacobian,
+    link_poses,
+    pair_distance,
+    point_jacobian,
+    points_on_links,
     segment_closest_points,
 )
 
@@ -63,9 +68,11 @@ from synmandex.retarget.jacobian import (
 class RetargetConfig(Config):
     """Settings of :func:`retarget_keypoints` (defaults documented in docs/retarget.md)."""
 
-    iterations: int = 12
-    self_iterations: int = 10
+    iterations: int = 8
+    self_iterations: int = 8
     damping: float = 1e-3
+    self_damping: float = 0.1
+    tolerance: float = 1e-4
     lambda_psi: float = 0.5
     lambda_self: float = 10000.0
     self_margin_m: float = 0.002
@@ -91,6 +98,8 @@ class RetargetConfig(Config):
         if not (isinstance(self.self_pairs, int) and self.self_pairs >= 1):
             raise ConfigError(f"self_pairs must be an integer >= 1, got self_pairs={self.self_pairs!r}")
         require_positive("damping", self.damping)
+        require_positive("self_damping", self.self_damping)
+        require_non_negative("tolerance", self.tolerance)
         for name in ("lambda_psi", "lambda_self", "self_margin_m", "w_tip", "w_wrist", "lambda_pinch"):
             require_non_negative(name, getattr(self, name))
         if self.scale is not None:
@@ -113,7 +122,11 @@ class RetargetResult:
         fingertip_err_m: (N,) mean fingertip distance between the two, metres.
         self_distance_m: (N,) smallest capsule-pair distance of ``q`` (negative: collision).
         self_distance_open_m: (N,) the same for ``q_open``.
-        seconds: wall time of the solve (seeding included).
+        seconds: wall time of the retargeting (scaling, GeoRT seed, eq. ``retarget`` with its
+            self-collision passes, relaxation); the diagnostics below are not included.
+        seconds_diagnostics: wall time of the diagnostics ``keypoints_robot``,
+            ``fingertip_err_m``, ``self_distance_m``, ``self_distance_open_m`` (the hand's own
+            forward kinematics and ``HandModel.self_collision_distance``).
     """
 
     T_input_wrist: torch.Tensor
@@ -127,6 +140,7 @@ class RetargetResult:
     self_distance_m: torch.Tensor
     self_distance_open_m: torch.Tensor
     seconds: float
+    seconds_diagnostics: float = 0.0
 
 
 def scale_keypoints(
@@ -150,25 +164,6 @@ def relax_open(hand: HandModel, q: torch.Tensor, amount: float) -> torch.Tensor:
     closing = (hand.closing_direction != 0).to(q.dtype).to(q.device)  # (J,)
     q_open = hand.q_open.to(q.dtype).to(q.device)
     return q + amount * closing * (q_open - q)
-
-
-def _relax_collision_free(
-    hand: HandModel, pairs: CapsulePairs, q: torch.Tensor, amount: float
-) -> torch.Tensor:
-    """:func:`relax_open` by ``amount``, else ``amount / 2``, else 0, whichever first keeps the
-    frame free of self-collision over ``pairs`` (distance >= 0)."""
-    out = q.clone()
-    todo = torch.ones(q.shape[0], dtype=torch.bool, device=q.device)
-    for a in (amount, amount / 2, 0.0):
-        rows = torch.nonzero(todo).flatten()
-        if rows.numel() == 0:
-            break
-        q_a = relax_open(hand, q[rows], a)
-        free = _self_min(hand, pairs, hand.forward_kinematics(q_a)) >= 0
-        take = free | (a == 0.0)
-        out[rows[take]] = q_a[take]
-        todo[rows[take]] = False
-    return out
 
 
 def keypoint_weights(corr: Correspondence, config: RetargetConfig, dtype: torch.dtype) -> torch.Tensor:
@@ -202,81 +197,267 @@ def initial_wrist_pose(
 
 
 class _Problem(NamedTuple):
-    """Constants of one batched solve (lengths in cm inside the costs)."""
+    """Constants of one batched solve (lengths in cm inside the costs; batch innermost)."""
 
-    hand: HandModel
-    ridx: torch.Tensor  # (M,) matched robot keypoint rows
-    point_link: torch.Tensor  # (M,) their links
-    jbuf: JointBuffers
-    target_cm: torch.Tensor  # (N, M, 3)
-    w: torch.Tensor  # (M,)
-    theta0: torch.Tensor  # (N, J)
+    buf: JointBuffers  # in the solve's dtype and device
+    kp_link: torch.Tensor  # (M,) long, links of the matched robot keypoints
+    kp_offset: torch.Tensor  # (M, 3) their offsets in the link frames
+    kp_mask: torch.Tensor  # (M, J) 1 where keypoint m moves with joint j
+    sw: torch.Tensor  # (M,) sqrt of the keypoint weights
+    target_cm: torch.Tensor  # (M, 3, B) scaled human keypoints
+    theta0: torch.Tensor  # (B, J) GeoRT seeds (prior)
     lower: torch.Tensor  # (J,)
     upper: torch.Tensor  # (J,)
-    pairs: CapsulePairs
-    tip: torch.Tensor  # (F,) fingertip rows among the M matched keypoints
-    pinch_pairs: torch.Tensor  # (S, 2) long, pairs of positions in ``tip``
-    pinch_mask: torch.Tensor  # (N, S) float, 1 where the human fingertips pinch
+    pairs: CapsulePairs  # solver capsule pairs, on the device
+    pinch_i: torch.Tensor  # (S,) long, rows among the M matched keypoints (thumb tip)
+    pinch_j: torch.Tensor  # (S,) long (the other fingertip)
+    pinch_mask: torch.Tensor  # (S, B) 1 where the human fingertips pinch
     cfg: RetargetConfig
+
+    def rows(self, rows: torch.Tensor) -> _Problem:
+        """The same problem restricted to the frames ``rows`` (long)."""
+        return self._replace(
+            target_cm=self.target_cm[..., rows],
+            theta0=self.theta0[rows],
+            pinch_mask=self.pinch_mask[:, rows],
+        )
+
+
+class _State(NamedTuple):
+    """One evaluated iterate: posed links, matched keypoints and the cost."""
+
+    T: torch.Tensor  # (L, 3, 4, B) link poses (affine top rows)
+    x: torch.Tensor  # (M, 3, B) matched robot keypoints, m
+    cost: torch.Tensor  # (B,)
 
 
 def _pinch_residual(pb: _Problem, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Pinch residuals ``sqrt(lambda_pinch) max(0, |r_i - r_j| - tau_R)`` (cm) on the human
-    pinch pairs, (N, S), their unit directions (N, S, 3) and active mask (N, S)."""
-    i = pb.tip[pb.pinch_pairs[:, 0]]
-    j = pb.tip[pb.pinch_pairs[:, 1]]
-    gap = (x[:, i] - x[:, j]) * 100.0  # (N, S, 3) cm
-    dist = gap.norm(dim=-1).clamp_min(1e-9)  # (N, S)
-    active = pb.pinch_mask * (dist > pb.cfg.pinch_robot_m * 100.0).to(dist.dtype)
-    res = pb.cfg.lambda_pinch**0.5 * active * (dist - pb.cfg.pinch_robot_m * 100.0)
-    return res, gap / dist[..., None], active
+    pinch pairs (S, B), the unit directions ``r_i - r_j`` (S, 3, B) and the active mask (S, B)."""
+    gap = (x.index_select(0, pb.pinch_i) - x.index_select(0, pb.pinch_j)) * 100.0  # (S, 3, B) cm
+    dist = gap.square().sum(1).sqrt().clamp_min(1e-9)  # (S, B)
+    tau = pb.cfg.pinch_robot_m * 100.0
+    active = pb.pinch_mask * (dist > tau).to(dist.dtype)  # (S, B)
+    return pb.cfg.lambda_pinch**0.5 * active * (dist - tau), gap / dist[:, None], active
 
 
-def _self_residual(pb: _Problem, fk: HandFK, with_jacobian: bool) -> tuple[torch.Tensor, torch.Tensor | None]:
+def _self_distances(pb: _Problem, T: torch.Tensor) -> torch.Tensor:
+    """Signed distances (P, B) of the solver's capsule pairs at the link poses ``T``."""
+    a, d = capsule_axes(T, pb.buf)  # (C, 3, B) each
+    return pair_distance(a, d, pb.pairs, pb.buf.capsule_radius)
+
+
+def _self_residual(
+    pb: _Problem, T: torch.Tensor, axes: tuple[torch.Tensor, torch.Tensor] | None
+) -> tuple[torch.Tensor, torch.Tensor | None]:
     """Self-collision residuals ``sqrt(lambda_self) max(0, margin - d)`` (cm) of each frame's
-    ``self_pairs`` closest capsule pairs: (N, K), and their joint Jacobian (N, K, J) or None.
+    ``self_pairs`` closest capsule pairs (K, B) and, given the joint ``axes`` (a, o), each
+    (B, J, 3), their joint Jacobian (B, J, K).
 
-    ``d = |c_i - c_j| - r_i - r_j`` from the segments' closest points; with the closest points
-    held on their links (envelope theorem) ``dd/dq = n^T (dc_i/dq - dc_j/dq)``, ``n`` the unit
-    vector from ``c_j`` to ``c_i``.
+    ``d = |c_i - c_j| - r_i - r_j`` from the segments' closest points ``c``; with the closest
+    points held on their links (envelope theorem) ``dd/dq = n^T (dc_i/dq - dc_j/dq)``, ``n``
+    the unit vector from ``c_j`` to ``c_i``; the wrist pose does not move ``d``.
     """
-    caps = pb.hand.capsules(fk)
-    pr = pb.pairs
-    dev = fk.keypoints.device
-    i, j = pr.i.to(dev), pr.j.to(dev)
-    ci, cj = segment_closest_points(caps.a[:, i], caps.b[:, i], caps.a[:, j], caps.b[:, j])  # (N, S, 3)
-    gap = ci - cj
-    dist = gap.norm(dim=-1).clamp_min(1e-9)  # (N, S)
-    d = dist - caps.radius[i] - caps.radius[j]  # (N, S) signed distance, m
-    K = min(pb.cfg.self_pairs, d.shape[1])
-    d_k, k = torch.topk(d, K, dim=1, largest=False)  # (N, K)
-    sl = pb.cfg.lambda_self**0.5 * 100.0
-    active = (d_k < pb.cfg.self_margin_m).to(d.dtype)  # (N, K)
-    res = sl * active * (pb.cfg.self_margin_m - d_k)  # (N, K) cm
-    if not with_jacobian:
+    buf, pr, cfg = pb.buf, pb.pairs, pb.cfg
+    a, d = capsule_axes(T, buf)  # (C, 3, B)
+    dist = pair_distance(a, d, pr, buf.capsule_radius)  # (P, B)
+    d_k, k = torch.topk(dist, min(cfg.self_pairs, dist.shape[0]), dim=0, largest=False)  # (K, B)
+    sl = cfg.lambda_self**0.5 * 100.0
+    active = (d_k < cfg.self_margin_m).to(d_k.dtype)  # (K, B)
+    res = sl * active * (cfg.self_margin_m - d_k)  # (K, B) cm
+    if axes is None:
         return res, None
-    n = torch.gather(gap / dist[..., None], 1, k[..., None].expand(-1, -1, 3))  # (N, K, 3)
-    pi = torch.gather(ci, 1, k[..., None].expand(-1, -1, 3))  # (N, K, 3)
-    pj = torch.gather(cj, 1, k[..., None].expand(-1, -1, 3))  # (N, K, 3)
-    link_i, link_j = pr.link_i.to(dev)[k], pr.link_j.to(dev)[k]  # (N, K)
-    # Jacobians of points whose link varies per frame: evaluate every joint column for both
-    J_i = _point_jacobian(fk, pi, link_i, pb.jbuf)  # (N, K, 3, J)
-    J_j = _point_jacobian(fk, pj, link_j, pb.jbuf)
-    dd = (n[..., None] * (J_i - J_j)).sum(-2)  # (N, K, J)
-    return res, -sl * active[..., None] * dd
+    K, B = k.shape
+    ci_idx, cj_idx = pr.i[k], pr.j[k]  # (K, B) capsule indices
+
+    def take(v: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        return torch.gather(v, 0, idx[:, None].expand(K, 3, B))  # (K, 3, B)
+
+    a_i, a_j = take(a, ci_idx), take(a, cj_idx)
+    c_i, c_j = segment_closest_points(a_i, a_i + take(d, ci_idx), a_j, a_j + take(d, cj_idx), dim=-2)
+    gap = c_i - c_j  # (K, 3, B)
+    n = (gap / gap.square().sum(1, keepdim=True).sqrt().clamp_min(1e-9)).permute(2, 1, 0)  # (B, 3, K)
+    below = buf.below.to(d_k.dtype)  # (J, L)
+    mask_i = below[:, pr.link_i[k].T].permute(1, 0, 2)  # (B, J, K)
+    mask_j = below[:, pr.link_j[k].T].permute(1, 0, 2)
+    J_i = point_jacobian(c_i.permute(2, 1, 0), mask_i, *axes, buf.revolute)  # (B, J, 3, K)
+    J_j = point_jacobian(c_j.permute(2, 1, 0), mask_j, *axes, buf.revolute)
+    dd = (n[:, None] * (J_i - J_j)).sum(2)  # (B, J, K)
+    return res, -sl * active.T[:, None] * dd
 
 
-def _point_jacobian(fk: HandFK, points: torch.Tensor, link: torch.Tensor, buf: JointBuffers) -> torch.Tensor:
-    """``d points / d q`` (N, K, 3, J) for points (N, K, 3) on per-frame links ``link`` (N, K)."""
-    N, K, _ = points.shape
-    flat = keypoint_jacobian(
-        fk.T_world_link.repeat_interleave(K, dim=0),
-        points.reshape(N * K, 1, 3),
-        link.reshape(-1),
-        buf,
-        per_row=True,
-    )  # (N K, 1, 3, J)
-    return flat.reshape(N, K, 3, -1)
+def _evaluate(pb: _Problem, theta: torch.Tensor, R: torch.Tensor, t: torch.Tensor, use_self: bool) -> _State:
+    """The cost of eq. ``retarget`` (keypoints, prior, pinch and, with ``use_self``,
+    self-collision) at ``theta (B, J)``, ``R (B, 3, 3)``, ``t (B, 3)``."""
+    T = link_poses(pb.buf, theta, R, t)  # (L, 3, 4, B)
+    x = points_on_links(T, pb.kp_link, pb.kp_offset)  # (M, 3, B)
+    r = x * 100.0 - pb.target_cm  # (M, 3, B) cm
+    cost = (r.square().sum(1) * pb.sw.square()[:, None]).sum(0)  # (B,)
+    cost = cost + pb.cfg.lambda_psi * (theta - pb.theta0).square().sum(-1)
+    if pb.cfg.lambda_pinch > 0:
+        cost = cost + _pinch_residual(pb, x)[0].square().sum(0)
+    if use_self:
+        cost = cost + _self_residual(pb, T, None)[0].square().sum(0)
+    return _State(T, x, cost)
+
+
+def _normal_equations(
+    pb: _Problem, theta: torch.Tensor, t: torch.Tensor, st: _State, use_self: bool
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Gauss-Newton ``H = A^T A + lambda_psi I_theta`` (B, D, D) and gradient ``g`` (B, D) at
+    ``st``; D = J + 6 (joints, left rotation increment ``omega``, translation).
+
+    ``A^T`` is assembled batch first, (B, D, R): the weighted keypoint residuals
+    (``100 sqrt(w_m)`` times :func:`point_jacobian` for the joints, ``e_k x (x - t)`` for
+    ``omega``, ``e_k`` for ``t``), the pinch residuals (joints only: a rigid motion keeps
+    fingertip gaps) and, with ``use_self``, the self-collision residuals (joints only); then
+    one batched ``A^T A``.
+    """
+    B, J = theta.shape
+    x = st.x.permute(2, 1, 0)  # (B, 3, M)
+    M = x.shape[2]
+    a, o = (v.permute(2, 0, 1) for v in joint_axes(st.T, pb.buf))  # (B, J, 3) each
+    J_q = point_jacobian(x, pb.kp_mask.T, a, o, pb.buf.revolute)  # (B, J, 3, M)
+    v = x - t[..., None]  # (B, 3, M) keypoints relative to the wrist
+    vx, vy, vz = v.unbind(1)  # (B, M)
+    zero = torch.zeros_like(vx)
+    J_w = torch.stack([zero, -vz, vy, vz, zero, -vx, -vy, vx, zero], 1).view(B, 3, 3, M)  # [k] = e_k x v
+    J_t = torch.eye(3, dtype=x.dtype, device=x.device)[None, :, :, None].expand(B, 3, 3, M)
+    scale = 100.0 * pb.sw  # (M,)
+    cols = [(torch.cat([J_q, J_w, J_t], dim=1) * scale).view(B, J + 6, 3 * M)]  # (B, D, 3M)
+    r_kp = (st.x * 100.0 - pb.target_cm) * pb.sw[:, None, None]  # (M, 3, B) cm
+    res = [r_kp.permute(2, 1, 0).reshape(B, 3 * M)]  # (B, 3M)
+    pad: list[torch.Tensor] = []
+    if pb.cfg.lambda_pinch > 0:
+        r_p, n_p, act_p = _pinch_residual(pb, st.x)  # (S, B), (S, 3, B), (S, B)
+        dJ = J_q.index_select(3, pb.pinch_i) - J_q.index_select(3, pb.pinch_j)  # (B, J, 3, S)
+        dJ = (n_p.permute(2, 1, 0)[:, None] * dJ).sum(2)  # (B, J, S)
+        pad.append(pb.cfg.lambda_pinch**0.5 * 100.0 * act_p.T[:, None] * dJ)  # (B, J, S)
+        res.append(r_p.T)
+    if use_self:
+        r_s, J_s = _self_residual(pb, st.T, (a, o))  # (K, B), (B, J, K)
+        assert J_s is not None
+        pad.append(J_s)
+        res.append(r_s.T)
+    if pad:
+        P = torch.cat(pad, 2)  # (B, J, S + K)
+        cols.append(torch.cat([P, P.new_zeros(B, 6, P.shape[2])], 1))  # (B, D, S + K)
+    At = torch.cat(cols, 2)  # (B, D, R)
+    r = torch.cat(res, 1)  # (B, R)
+    H = torch.bmm(At, At.transpose(1, 2))  # (B, D, D)
+    g = (At * r[:, None]).sum(-1)  # (B, D)
+    H[:, :J, :J] += pb.cfg.lambda_psi * torch.eye(J, dtype=H.dtype, device=H.device)
+    g[:, :J] += pb.cfg.lambda_psi * (theta - pb.theta0)
+    return H, g
+
+
+def _lm(
+    pb: _Problem, theta: torch.Tensor, R: torch.Tensor, t: torch.Tensor, use_self: bool, iterations: int
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, _State]:
+    """Batched Levenberg-Marquardt on eq. ``retarget``; per-frame damping.
+
+    Each step solves ``(H + mu diag(H)) delta = -g`` (:func:`_normal_equations`, one batched
+    Cholesky factorisation) and updates ``theta <- clamp(theta + delta_theta)`` (into the
+    limits), ``R <- exp(omega) R``, ``t <- t + delta_t``. A step is kept where it lowers the
+    cost (then ``mu /= 3``), else dropped (``mu *= 4``). The loop ends after ``iterations``
+    steps, or earlier once every frame has converged: its last kept step lowered the cost
+    by less than ``cfg.tolerance`` (relative) or its damping has grown past 1e3.
+
+    Returns:
+        ``theta (B, J)``, ``R (B, 3, 3)``, ``t (B, 3)`` and the final :class:`_State`.
+    """
+    B = theta.shape[0]
+    J = theta.shape[1]
+    mu0 = pb.cfg.self_damping if use_self else pb.cfg.damping
+    mu = torch.full((B,), mu0, dtype=theta.dtype, device=theta.device)
+    gain_kept = torch.full((B,), float("inf"), dtype=theta.dtype, device=theta.device)
+    st = _evaluate(pb, theta, R, t, use_self)
+    for _ in range(iterations):
+        H, g = _normal_equations(pb, theta, t, st, use_self)
+        # joints on a limit that the descent direction pushes further out stay fixed this step
+        fixed = ((theta <= pb.lower) & (g[:, :J] > 0)) | ((theta >= pb.upper) & (g[:, :J] < 0))  # (B, J)
+        free = torch.cat([~fixed, fixed.new_ones(B, 6)], 1).to(H.dtype)  # (B, D)
+        H = H * free[:, :, None] * free[:, None, :]
+        g = g * free
+        diag = torch.diagonal(H, dim1=1, dim2=2)  # (B, D)
+        A = H + torch.diag_embed(mu[:, None] * diag + 1e-9 + (1.0 - free))
+        L, info = torch.linalg.cholesky_ex(A)  # (B, D, D)
+        delta = -torch.cholesky_solve(g[..., None], L).squeeze(-1)  # (B, D)
+        delta = torch.where((info == 0)[:, None], delta, torch.zeros_like(delta))
+        theta_new = torch.maximum(torch.minimum(theta + delta[:, :J], pb.upper), pb.lower)
+        R_new = so3_exp(delta[:, J : J + 3]) @ R
+        t_new = t + delta[:, J + 3 :]
+        new = _evaluate(pb, theta_new, R_new, t_new, use_self)
+        ok = (new.cost < st.cost) & (info == 0)  # (B,)
+        gain = (st.cost - new.cost) / st.cost.clamp_min(1e-12)  # (B,)
+        st = _State(
+            torch.where(ok, new.T, st.T), torch.where(ok, new.x, st.x), torch.where(ok, new.cost, st.cost)
+        )
+        theta = torch.where(ok[:, None], theta_new, theta)
+        R = torch.where(ok[:, None, None], R_new, R)
+        t = torch.where(ok[:, None], t_new, t)
+        mu = torch.where(ok, mu / 3.0, mu * 4.0).clamp(1e-7, 1e4)
+        gain_kept = torch.where(ok, gain, gain_kept)
+        if bool(((gain_kept < pb.cfg.tolerance) | (mu > 1e3)).all()):
+            break
+    return theta, R, t, st
+
+
+def _relax_collision_free(pb: _Problem, hand: HandModel, q: torch.Tensor, amount: float) -> torch.Tensor:
+    """:func:`relax_open` by ``amount``, else ``amount / 2``, else 0, whichever first keeps the
+    frame free of self-collision over the solver's pairs (distance >= 0)."""
+    out = q.clone()
+    todo = torch.ones(q.shape[0], dtype=torch.bool, device=q.device)
+    eye = torch.eye(3, dtype=q.dtype, device=q.device)
+    for a in (amount, amount / 2, 0.0):
+        rows = torch.nonzero(todo).flatten()
+        if rows.numel() == 0:
+            break
+        q_a = relax_open(hand, q[rows], a)
+        if a == 0.0:
+            take = torch.ones_like(rows, dtype=torch.bool)
+        else:
+            T = link_poses(pb.buf, q_a, eye.expand(rows.numel(), 3, 3), q_a.new_zeros(rows.numel(), 3))
+            take = _self_distances(pb, T).amin(0) >= 0
+        out[rows[take]] = q_a[take]
+        todo[rows[take]] = False
+    return out
+
+
+def _build_problem(
+    hand: HandModel, target: torch.Tensor, theta0: torch.Tensor, pinch: torch.Tensor, cfg: RetargetConfig
+) -> _Problem:
+    """The constants of one batched solve of eq. ``retarget``, in ``target``'s dtype and device.
+
+    Args:
+        hand: the robot hand.
+        target: (B, M, 3) scaled human keypoints matched to ``correspondence(hand)``.
+        theta0: (B, J) prior joints (the GeoRT seeds).
+        pinch: (B, S) 1 where the human fingertips of pinch pair s are closer than
+            ``cfg.pinch_human_m``, else 0.
+        cfg: solver settings.
+    """
+    dt, dev = target.dtype, target.device
+    corr = correspondence(hand)
+    buf = joint_buffers(hand, dt, dev)
+    kp_link = buf.keypoint_link[corr.robot_index.to(dev)]  # (M,)
+    tip = corr.tip_in_matched.to(dev)
+    return _Problem(
+        buf=buf,
+        kp_link=kp_link,
+        kp_offset=buf.keypoint_offset[corr.robot_index.to(dev)],
+        kp_mask=buf.below.to(dt).T[kp_link],  # (M, J)
+        sw=keypoint_weights(corr, cfg, dt).to(dev).sqrt(),
+        target_cm=target.permute(1, 2, 0) * 100.0,  # (M, 3, B)
+        theta0=theta0.to(dev, dt),
+        lower=hand.lower.to(dev, dt),
+        upper=hand.upper.to(dev, dt),
+        pairs=CapsulePairs(*(v.to(dev) for v in capsule_pairs(hand))),
+        pinch_i=tip[corr.pinch_pairs[:, 0].to(dev)],
+        pinch_j=tip[corr.pinch_pairs[:, 1].to(dev)],
+        pinch_mask=pinch.to(dev, dt).T.contiguous(),  # (S, B)
+        cfg=cfg,
+    )
 
 
 def _pinch_mask(keypoints: torch.Tensor, corr: Correspondence, tau_m: float) -> torch.Tensor:
@@ -285,97 +466,6 @@ def _pinch_mask(keypoints: torch.Tensor, corr: Correspondence, tau_m: float) -> 
     i, j = corr.pinch_pairs[:, 0], corr.pinch_pairs[:, 1]
     mask: torch.Tensor = ((tips[:, i] - tips[:, j]).norm(dim=-1) < tau_m).to(keypoints.dtype)
     return mask
-
-
-def _self_min(hand: HandModel, pairs: CapsulePairs, fk: HandFK) -> torch.Tensor:
-    """(N,) smallest distance over ``pairs`` (the solver's own, cheaper self-collision check)."""
-    caps = hand.capsules(fk)
-    i, j = pairs.i.to(fk.keypoints.device), pairs.j.to(fk.keypoints.device)
-    ci, cj = segment_closest_points(caps.a[:, i], caps.b[:, i], caps.a[:, j], caps.b[:, j])  # (N, S, 3)
-    d: torch.Tensor = ((ci - cj).norm(dim=-1) - caps.radius[i] - caps.radius[j]).min(dim=-1).values
-    return d
-
-
-def _evaluate(
-    pb: _Problem, theta: torch.Tensor, R: torch.Tensor, t: torch.Tensor, use_self: bool
-) -> tuple[torch.Tensor, HandFK]:
-    """(N,) the cost of eq. ``retarget`` (keypoints, prior and, with ``use_self``,
-    self-collision) and the FK it was computed from."""
-    fk = pb.hand.forward_kinematics(theta, make_transform(R, t), limits="ignore")
-    r = fk.keypoints[:, pb.ridx] * 100.0 - pb.target_cm  # (N, M, 3)
-    cost = (r.square().sum(-1) * pb.w).sum(-1) + pb.cfg.lambda_psi * (theta - pb.theta0).square().sum(-1)
-    if pb.cfg.lambda_pinch > 0:
-        cost = cost + _pinch_residual(pb, fk.keypoints[:, pb.ridx])[0].square().sum(-1)
-    if use_self:
-        r_self, _ = _self_residual(pb, fk, with_jacobian=False)  # (N, K)
-        cost = cost + r_self.square().sum(-1)
-    return cost, fk
-
-
-def _lm(
-    pb: _Problem, theta: torch.Tensor, R: torch.Tensor, t: torch.Tensor, use_self: bool
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Levenberg-Marquardt on the keypoint and prior terms; per-frame damping.
-
-    Variables: joints, a left rotation increment ``omega`` (``R <- exp(omega) R``) and the
-    translation. Jacobians: :func:`keypoint_jacobian` for the joints, ``-[R x]_x`` for
-    ``omega``, the identity for ``t`` (all times 100: residuals in cm). Each step solves
-    ``(H + mu diag(H)) delta = -g`` with ``H = J^T W J + lambda_psi I_theta``; it is kept
-    where it lowers the cost (then ``mu /= 3``), else dropped (``mu *= 4``). Joints are
-    clamped into their limits after each step. With ``use_self`` the self-collision residuals
-    of :func:`_self_residual` join the least-squares system.
-    """
-    N, J = theta.shape
-    dt, dev = theta.dtype, theta.device
-    mu = torch.full((N,), pb.cfg.damping, dtype=dt, device=dev)
-    sw = pb.w.sqrt()[None, :, None, None]  # (1, M, 1, 1)
-    eye3 = torch.eye(3, dtype=dt, device=dev)
-    prior = torch.zeros(J + 6, J + 6, dtype=dt, device=dev)
-    prior[:J, :J] = pb.cfg.lambda_psi * torch.eye(J, dtype=dt, device=dev)
-    cost, fk = _evaluate(pb, theta, R, t, use_self)
-    for _ in range(pb.cfg.self_iterations if use_self else pb.cfg.iterations):
-        x = fk.keypoints[:, pb.ridx]  # (N, M, 3) m
-        r = x * 100.0 - pb.target_cm  # (N, M, 3) cm
-        J_q = keypoint_jacobian(fk.T_world_link, x, pb.point_link, pb.jbuf)  # (N, M, 3, J)
-        J_w = -hat(x - t[:, None])  # (N, M, 3, 3)
-        J_t = eye3.expand(N, x.shape[1], 3, 3)  # (N, M, 3, 3)
-        Jac = torch.cat([J_q, J_w, J_t], dim=-1) * 100.0 * sw  # (N, M, 3, J + 6)
-        Jac = Jac.reshape(N, -1, J + 6)  # (N, 3M, J + 6)
-        rw = (r[..., None] * sw).reshape(N, -1)  # (N, 3M)
-        if pb.cfg.lambda_pinch > 0:
-            r_p, n_p, act_p = _pinch_residual(pb, x)  # (N, S), (N, S, 3), (N, S)
-            i = pb.tip[pb.pinch_pairs[:, 0]]
-            j = pb.tip[pb.pinch_pairs[:, 1]]
-            dJ = (n_p[..., None] * (J_q[:, i] - J_q[:, j])).sum(-2)  # (N, S, J) cm per rad / 100
-            J_p = pb.cfg.lambda_pinch**0.5 * 100.0 * act_p[..., None] * dJ  # (N, S, J)
-            Jac = torch.cat([Jac, torch.cat([J_p, J_p.new_zeros(N, J_p.shape[1], 6)], -1)], 1)
-            rw = torch.cat([rw, r_p], 1)
-        if use_self:
-            r_self, J_self = _self_residual(pb, fk, with_jacobian=True)  # (N, K), (N, K, J)
-            assert J_self is not None
-            Jac = torch.cat([Jac, torch.cat([J_self, J_self.new_zeros(N, J_self.shape[1], 6)], -1)], 1)
-            rw = torch.cat([rw, r_self], 1)  # (N, 3M + K)
-        H = Jac.transpose(1, 2) @ Jac + prior  # (N, J + 6, J + 6)
-        g = (Jac.transpose(1, 2) @ rw[..., None]).squeeze(-1)  # (N, J + 6)
-        g[:, :J] += pb.cfg.lambda_psi * (theta - pb.theta0)
-        diag = torch.diagonal(H, dim1=1, dim2=2)  # (N, J + 6)
-        A = H + torch.diag_embed(mu[:, None] * diag + 1e-9)
-        delta = -torch.linalg.solve(A, g)  # (N, J + 6)
-        theta_new = torch.maximum(torch.minimum(theta + delta[:, :J], pb.upper), pb.lower)
-        R_new = so3_exp(delta[:, J : J + 3]) @ R
-        t_new = t + delta[:, J + 3 :]
-        cost_new, fk_new = _evaluate(pb, theta_new, R_new, t_new, use_self)
-        ok = cost_new < cost  # (N,)
-        fk = HandFK(
-            torch.where(ok[:, None, None, None], fk_new.T_world_link, fk.T_world_link),
-            torch.where(ok[:, None, None], fk_new.keypoints, fk.keypoints),
-        )
-        theta = torch.where(ok[:, None], theta_new, theta)
-        R = torch.where(ok[:, None, None], R_new, R)
-        t = torch.where(ok[:, None], t_new, t)
-        cost = torch.where(ok, cost_new, cost)
-        mu = torch.where(ok, mu / 3.0, mu * 4.0).clamp(1e-7, 1e4)
-    return theta, R, t
 
 
 def retarget_keypoints(
@@ -405,48 +495,35 @@ def retarget_keypoints(
     target = target_all[:, corr.human_index.to(dev)]  # (N, M, 3)
     theta0 = gmap(kp.cpu()).to(dev)  # (N, J)
     ridx = corr.robot_index.to(dev)
-    jbuf = joint_buffers(hand)
-    pb = _Problem(
-        hand=hand,
-        ridx=ridx,
-        point_link=jbuf.keypoint_link[corr.robot_index].to(dev),
-        jbuf=jbuf,
-        target_cm=target * 100.0,
-        w=keypoint_weights(corr, cfg, dt).to(dev),
-        theta0=theta0,
-        lower=hand.lower.to(dev, dt),
-        upper=hand.upper.to(dev, dt),
-        pairs=capsule_pairs(hand),
-        tip=corr.tip_in_matched.to(dev),
-        pinch_pairs=corr.pinch_pairs.to(dev),
-        pinch_mask=_pinch_mask(kp, corr, cfg.pinch_human_m),
-        cfg=cfg,
-    )
+    pb = _build_problem(hand, target, theta0, _pinch_mask(kp, corr, cfg.pinch_human_m), cfg)
+    buf = pb.buf
+    tip = corr.tip_in_matched.to(dev)
     with torch.no_grad():
-        R_wrist_palm = robot_palm_rotation(hand, corr).to(dev)
-        kp0 = hand.forward_kinematics(theta0, limits="clamp").keypoints[:, ridx]  # (N, M, 3)
+        R_wrist_palm = robot_palm_rotation(hand, corr).to(dev, dt)
+        N = kp.shape[0]
+        eye = torch.eye(3, dtype=dt, device=dev).expand(N, 3, 3)
+        T_seed = link_poses(buf, theta0, eye, kp.new_zeros(N, 3))
+        kp0 = points_on_links(T_seed, pb.kp_link, pb.kp_offset).permute(2, 0, 1)  # (N, M, 3) wrist frame
         T0 = initial_wrist_pose(target, kp0, target_all[:, list(PALM_FRAME_POINTS)], R_wrist_palm, side)
-        theta, R, t = _lm(pb, theta0.clone(), T0[:, :3, :3], T0[:, :3, 3], use_self=False)
+        theta, R, t, st = _lm(pb, theta0.clone(), T0[:, :3, :3], T0[:, :3, 3], False, cfg.iterations)
         # second pass with the self-collision residuals, on the frames that need it
-        self_d = _self_min(hand, pb.pairs, hand.forward_kinematics(theta))
+        self_d = _self_distances(pb, st.T).amin(0)  # (N,)
         for _ in range(cfg.self_passes if cfg.lambda_self > 0 else 0):
             rows = torch.nonzero(self_d < 0).flatten()
             if rows.numel() == 0:
                 break
-            sub = pb._replace(
-                target_cm=pb.target_cm[rows], theta0=pb.theta0[rows], pinch_mask=pb.pinch_mask[rows]
-            )
-            th_r, R_r, t_r = _lm(sub, theta[rows], R[rows], t[rows], use_self=True)
+            sub = pb.rows(rows)
+            th_r, R_r, t_r, st_r = _lm(sub, theta[rows], R[rows], t[rows], True, cfg.self_iterations)
             theta[rows], R[rows], t[rows] = th_r, R_r, t_r
-            self_d[rows] = _self_min(hand, pb.pairs, hand.forward_kinematics(th_r))
-    with torch.no_grad():
+            self_d[rows] = _self_distances(sub, st_r.T).amin(0)
+        q_open = _relax_collision_free(pb, hand, theta, cfg.relax)
         T = make_transform(R, t)
+    seconds = time.perf_counter() - t_start
+    with torch.no_grad():  # diagnostics, with the hand's own kinematics and self-collision pairs
         fk = hand.forward_kinematics(theta, T)
         x_robot = fk.keypoints[:, ridx]  # (N, M, 3)
-        tip = corr.tip_in_matched.to(dev)
         tip_err = (x_robot[:, tip] - target[:, tip]).norm(dim=-1).mean(-1)  # (N,)
         self_d = hand.self_collision_distance(fk).min(dim=-1).values
-        q_open = _relax_collision_free(hand, pb.pairs, theta, cfg.relax)
         self_d_open = hand.self_collision_distance(hand.forward_kinematics(q_open)).min(dim=-1).values
     return RetargetResult(
         T_input_wrist=T,
@@ -459,5 +536,6 @@ def retarget_keypoints(
         fingertip_err_m=tip_err,
         self_distance_m=self_d,
         self_distance_open_m=self_d_open,
-        seconds=time.perf_counter() - t_start,
+        seconds=seconds,
+        seconds_diagnostics=time.perf_counter() - t_start - seconds,
     )
