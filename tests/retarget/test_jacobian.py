@@ -54,7 +54,7 @@ def test_point_jacobian_matches_autograd(side: str, xhand: HandModel, xhand_left
     x = points_on_links(T, buf.keypoint_link, buf.keypoint_offset)  # (N, 3, B)
     a, o = (v.permute(2, 0, 1) for v in joint_axes(T, buf))  # (B, J, 3)
     mask = buf.below.to(torch.float64)[:, buf.keypoint_link]  # (J, N)
-    J = point_jacobian(x.permute(2, 1, 0), mask, a, o, buf.revolute)  # (B, J, 3, N)
+    J = point_jacobian(x.permute(2, 1, 0).contiguous(), mask[:, None], a, o, buf.revolute)  # (B, J, 3, N)
     for b in range(B):
 
         def f(qb: torch.Tensor, b: int = b) -> torch.Tensor:
@@ -124,8 +124,10 @@ def test_capsule_distance_gradient_matches_finite_differences(xhand: HandModel, 
     n = ((ci - cj) / (ci - cj).norm(dim=1, keepdim=True)).permute(2, 1, 0)  # (B, 3, S)
     a, o = (v.permute(2, 0, 1) for v in joint_axes(T, buf))
     below = buf.below.to(torch.float64)
-    Ji = point_jacobian(ci.permute(2, 1, 0), below[:, pairs.link_i[k]], a, o, buf.revolute)  # (B, J, 3, S)
-    Jj = point_jacobian(cj.permute(2, 1, 0), below[:, pairs.link_j[k]], a, o, buf.revolute)
+    Ji = point_jacobian(
+        ci.permute(2, 1, 0).contiguous(), below[:, None, pairs.link_i[k]], a, o, buf.revolute
+    )  # (B, J, 3, S)
+    Jj = point_jacobian(cj.permute(2, 1, 0).contiguous(), below[:, None, pairs.link_j[k]], a, o, buf.revolute)
     grad = (n[:, None] * (Ji - Jj)).sum(2)  # (B, J, S)
     eps = 1e-6
     for jj in range(xhand.num_joints):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import torch
 
@@ -38,7 +37,7 @@ class BenchReport:
         frames_per_second: n / ``RetargetResult.seconds`` (the retargeting; best of the
             repeats).
         seconds: that wall time.
-        cpu_seconds: process CPU time of the same call.
+        cpu_seconds: process CPU time of the same span.
         frames_per_second_with_diagnostics: n / (``seconds`` + ``seconds_diagnostics``), the
             rate when the fingertip errors and the hand's own self-collision check are
             computed too.
@@ -92,12 +91,7 @@ def bench_frames(
         raise ConfigError(f"repeats must be an integer >= 1, got repeats={repeats!r}")
     cfg = config or RetargetConfig()
     retarget_keypoints(hand, gmap, frames[:4], cfg)
-    runs = []
-    for _ in range(repeats):
-        c0 = time.process_time()
-        r = retarget_keypoints(hand, gmap, frames, cfg)
-        runs.append((r, time.process_time() - c0))
-    res, cpu = min(runs, key=lambda rc: rc[0].seconds)
+    res = min((retarget_keypoints(hand, gmap, frames, cfg) for _ in range(repeats)), key=lambda r: r.seconds)
     seed_only = retarget_keypoints(
         hand, gmap, frames, dataclasses.replace(cfg, iterations=0, lambda_self=0.0)
     )
@@ -115,7 +109,7 @@ def bench_frames(
         self_collision_open_frac=round(float((res.self_distance_open_m < 0).float().mean()), 4),
         frames_per_second=round(n / res.seconds, 1),
         seconds=round(res.seconds, 4),
-        cpu_seconds=round(cpu, 4),
+        cpu_seconds=round(res.cpu_seconds, 4),
         frames_per_second_with_diagnostics=round(n / (res.seconds + res.seconds_diagnostics), 1),
         repeats=repeats,
     )

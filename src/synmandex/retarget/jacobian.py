@@ -139,31 +139,39 @@ def joint_axes(T: torch.Tensor, buf: JointBuffers) -> tuple[torch.Tensor, torch.
 
 
 def point_jacobian(
-    points: torch.Tensor, mask: torch.Tensor, a: torch.Tensor, o: torch.Tensor, revolute: torch.Tensor
+    points: torch.Tensor,
+    weight: torch.Tensor,
+    a: torch.Tensor,
+    o: torch.Tensor,
+    revolute: torch.Tensor,
+    out: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """``d points / d q``, batch first: (B, J, 3, P), ``[b, j, :, p] = a_j x (x_p - o_j)``.
+    """``d points / d q`` times ``weight``, batch first: (B, J, 3, P),
+    ``[b, j, :, p] = weight[.., j, :, p] a_j x (x_p - o_j)``.
 
     Args:
         points: (B, 3, P) world points, each fixed to one link.
-        mask: (J, P) or (B, J, P), 1 where the point's link moves with joint j, else 0.
+        weight: broadcastable to (B, J, 3, P), e.g. (J, 3, P) or (B, J, 1, P): 0 where the
+            point's link does not move with joint j, else the row scale (1 for the plain
+            Jacobian).
         a, o: (B, J, 3) world joint axes and origins (:func:`joint_axes`, permuted).
         revolute: (J,) bool (prismatic columns are ``a_j``).
+        out: optional (B, J, 3, P) tensor (may be a view) to write into.
 
-    Steps: ``a_j x x_p = [a_j]_x x_p`` as three broadcast multiply-adds over the components
-    of ``x_p``, minus ``a_j x o_j``; then the mask.
+    Steps: ``a_j x x_p = [a_j]_x x_p`` for every joint at once as one batched matmul
+    ``(B, 3J, 3) @ (B, 3, P)``, minus ``a_j x o_j``; then the weight.
     """
+    B, J, _ = a.shape
     ax, ay, az = a.unbind(-1)  # (B, J)
     zero = torch.zeros_like(ax)
-    a_hat = torch.stack([zero, -az, ay, az, zero, -ax, -ay, ax, zero], -1).view(*a.shape, 3)  # (B, J, 3, 3)
-    out = torch.linalg.cross(a, o, dim=-1).neg_()[..., None]  # (B, J, 3, 1)
-    out = out + a_hat[..., 0, None] * points[:, None, 0:1]  # (B, J, 3, P)
-    out.addcmul_(a_hat[..., 1, None], points[:, None, 1:2])
-    out.addcmul_(a_hat[..., 2, None], points[:, None, 2:3])
+    a_hat = torch.stack([zero, -az, ay, az, zero, -ax, -ay, ax, zero], -1)  # (B, J, 9) rows of [a]_x
+    col = torch.bmm(a_hat.view(B, 3 * J, 3), points).view(B, J, 3, -1)  # (B, J, 3, P)
+    col.sub_(torch.linalg.cross(a, o, dim=-1)[..., None])
     if not bool(revolute.all()):
-        out = torch.where(revolute[None, :, None, None], out, a[..., None].expand_as(out))
-    m = mask[None, :, None] if mask.ndim == 2 else mask[:, :, None]  # (1 | B, J, 1, P)
-    jac: torch.Tensor = out.mul_(m)
-    return jac
+        col = torch.where(revolute[None, :, None, None], col, a[..., None].expand_as(col))
+    if out is None:
+        return col.mul_(weight)
+    return torch.mul(col, weight, out=out)
 
 
 def capsule_axes(T: torch.Tensor, buf: JointBuffers) -> tuple[torch.Tensor, torch.Tensor]:

@@ -68,14 +68,15 @@ from synmandex.retarget.jacobian import (
 class RetargetConfig(Config):
     """Settings of :func:`retarget_keypoints` (defaults documented in docs/retarget.md)."""
 
-    iterations: int = 8
-    self_iterations: int = 8
+    iterations: int = 6
+    self_iterations: int = 6
     damping: float = 1e-3
     self_damping: float = 0.1
     tolerance: float = 1e-4
     lambda_psi: float = 0.5
     lambda_self: float = 10000.0
     self_margin_m: float = 0.002
+    self_near_m: float = 0.01
     self_pairs: int = 8
     self_passes: int = 3
     lambda_pinch: float = 1000.0
@@ -100,7 +101,15 @@ class RetargetConfig(Config):
         require_positive("damping", self.damping)
         require_positive("self_damping", self.self_damping)
         require_non_negative("tolerance", self.tolerance)
-        for name in ("lambda_psi", "lambda_self", "self_margin_m", "w_tip", "w_wrist", "lambda_pinch"):
+        for name in (
+            "lambda_psi",
+            "lambda_self",
+            "self_margin_m",
+            "self_near_m",
+            "w_tip",
+            "w_wrist",
+            "lambda_pinch",
+        ):
             require_non_negative(name, getattr(self, name))
         if self.scale is not None:
             require_positive("scale", self.scale)
@@ -124,6 +133,7 @@ class RetargetResult:
         self_distance_open_m: (N,) the same for ``q_open``.
         seconds: wall time of the retargeting (scaling, GeoRT seed, eq. ``retarget`` with its
             self-collision passes, relaxation); the diagnostics below are not included.
+        cpu_seconds: process CPU time of the same span.
         seconds_diagnostics: wall time of the diagnostics ``keypoints_robot``,
             ``fingertip_err_m``, ``self_distance_m``, ``self_distance_open_m`` (the hand's own
             forward kinematics and ``HandModel.self_collision_distance``).
@@ -140,6 +150,7 @@ class RetargetResult:
     self_distance_m: torch.Tensor
     self_distance_open_m: torch.Tensor
     seconds: float
+    cpu_seconds: float = 0.0
     seconds_diagnostics: float = 0.0
 
 
@@ -202,7 +213,7 @@ class _Problem(NamedTuple):
     buf: JointBuffers  # in the solve's dtype and device
     kp_link: torch.Tensor  # (M,) long, links of the matched robot keypoints
     kp_offset: torch.Tensor  # (M, 3) their offsets in the link frames
-    kp_mask: torch.Tensor  # (M, J) 1 where keypoint m moves with joint j
+    kp_weight: torch.Tensor  # (J, 3, M) 100 sqrt(w_m) where keypoint m moves with joint j, else 0
     sw: torch.Tensor  # (M,) sqrt of the keypoint weights
     target_cm: torch.Tensor  # (M, 3, B) scaled human keypoints
     theta0: torch.Tensor  # (B, J) GeoRT seeds (prior)
@@ -280,8 +291,10 @@ def _self_residual(
     below = buf.below.to(d_k.dtype)  # (J, L)
     mask_i = below[:, pr.link_i[k].T].permute(1, 0, 2)  # (B, J, K)
     mask_j = below[:, pr.link_j[k].T].permute(1, 0, 2)
-    J_i = point_jacobian(c_i.permute(2, 1, 0), mask_i, *axes, buf.revolute)  # (B, J, 3, K)
-    J_j = point_jacobian(c_j.permute(2, 1, 0), mask_j, *axes, buf.revolute)
+    J_i = point_jacobian(
+        c_i.permute(2, 1, 0).contiguous(), mask_i[:, :, None], *axes, buf.revolute
+    )  # (B, J, 3, K)
+    J_j = point_jacobian(c_j.permute(2, 1, 0).contiguous(), mask_j[:, :, None], *axes, buf.revolute)
     dd = (n[:, None] * (J_i - J_j)).sum(2)  # (B, J, K)
     return res, -sl * active.T[:, None] * dd
 
@@ -307,46 +320,60 @@ def _normal_equations(
     """Gauss-Newton ``H = A^T A + lambda_psi I_theta`` (B, D, D) and gradient ``g`` (B, D) at
     ``st``; D = J + 6 (joints, left rotation increment ``omega``, translation).
 
-    ``A^T`` is assembled batch first, (B, D, R): the weighted keypoint residuals
-    (``100 sqrt(w_m)`` times :func:`point_jacobian` for the joints, ``e_k x (x - t)`` for
-    ``omega``, ``e_k`` for ``t``), the pinch residuals (joints only: a rigid motion keeps
-    fingertip gaps) and, with ``use_self``, the self-collision residuals (joints only); then
-    one batched ``A^T A``.
+    ``[A^T | r]^T`` is written batch first into one (B, D + 1, R) buffer: the weighted
+    keypoint residuals (``100 sqrt(w_m)`` times :func:`point_jacobian` for the joints,
+    ``e_k x (x - t)`` for ``omega``, ``e_k`` for ``t``), the pinch residuals (joints only: a
+    rigid motion keeps fingertip gaps) and, with ``use_self``, the self-collision residuals
+    (joints only); the residuals in the last row. One batched product of the buffer with its
+    transpose gives ``H`` and ``g`` together.
     """
     B, J = theta.shape
+    D = J + 6
     x = st.x.permute(2, 1, 0)  # (B, 3, M)
     M = x.shape[2]
     a, o = (v.permute(2, 0, 1) for v in joint_axes(st.T, pb.buf))  # (B, J, 3) each
-    J_q = point_jacobian(x, pb.kp_mask.T, a, o, pb.buf.revolute)  # (B, J, 3, M)
-    v = x - t[..., None]  # (B, 3, M) keypoints relative to the wrist
-    vx, vy, vz = v.unbind(1)  # (B, M)
-    zero = torch.zeros_like(vx)
-    J_w = torch.stack([zero, -vz, vy, vz, zero, -vx, -vy, vx, zero], 1).view(B, 3, 3, M)  # [k] = e_k x v
-    J_t = torch.eye(3, dtype=x.dtype, device=x.device)[None, :, :, None].expand(B, 3, 3, M)
-    scale = 100.0 * pb.sw  # (M,)
-    cols = [(torch.cat([J_q, J_w, J_t], dim=1) * scale).view(B, J + 6, 3 * M)]  # (B, D, 3M)
-    r_kp = (st.x * 100.0 - pb.target_cm) * pb.sw[:, None, None]  # (M, 3, B) cm
-    res = [r_kp.permute(2, 1, 0).reshape(B, 3 * M)]  # (B, 3M)
-    pad: list[torch.Tensor] = []
+    r_parts: list[torch.Tensor] = []
+    j_parts: list[torch.Tensor] = []
     if pb.cfg.lambda_pinch > 0:
         r_p, n_p, act_p = _pinch_residual(pb, st.x)  # (S, B), (S, 3, B), (S, B)
-        dJ = J_q.index_select(3, pb.pinch_i) - J_q.index_select(3, pb.pinch_j)  # (B, J, 3, S)
-        dJ = (n_p.permute(2, 1, 0)[:, None] * dJ).sum(2)  # (B, J, S)
-        pad.append(pb.cfg.lambda_pinch**0.5 * 100.0 * act_p.T[:, None] * dJ)  # (B, J, S)
-        res.append(r_p.T)
+        r_parts.append(r_p.T)
     if use_self:
         r_s, J_s = _self_residual(pb, st.T, (a, o))  # (K, B), (B, J, K)
         assert J_s is not None
-        pad.append(J_s)
-        res.append(r_s.T)
-    if pad:
-        P = torch.cat(pad, 2)  # (B, J, S + K)
-        cols.append(torch.cat([P, P.new_zeros(B, 6, P.shape[2])], 1))  # (B, D, S + K)
-    At = torch.cat(cols, 2)  # (B, D, R)
-    r = torch.cat(res, 1)  # (B, R)
-    H = torch.bmm(At, At.transpose(1, 2))  # (B, D, D)
-    g = (At * r[:, None]).sum(-1)  # (B, D)
-    H[:, :J, :J] += pb.cfg.lambda_psi * torch.eye(J, dtype=H.dtype, device=H.device)
+        r_parts.append(r_s.T)
+        j_parts.append(J_s)
+    R = 3 * M + sum(p.shape[1] for p in r_parts)
+    buf = x.new_zeros(B, D + 1, R)  # [A^T; r^T]
+    kp = buf[:, :, : 3 * M].view(B, D + 1, 3, M)
+    J_q = point_jacobian(x, pb.kp_weight, a, o, pb.buf.revolute, out=kp[:, :J])  # (B, J, 3, M)
+    scale = 100.0 * pb.sw  # (M,)
+    vs = (x - t[..., None]) * scale  # (B, 3, M) scaled keypoints relative to the wrist
+    vx, vy, vz = vs.unbind(1)  # (B, M)
+    w_ = kp[:, J : J + 3]  # (B, 3, 3, M): [k, i] = (e_k x v)_i
+    w_[:, 0, 1], w_[:, 0, 2] = -vz, vy
+    w_[:, 1, 0], w_[:, 1, 2] = vz, -vx
+    w_[:, 2, 0], w_[:, 2, 1] = -vy, vx
+    for k in range(3):
+        kp[:, J + 3 + k, k] = scale
+    kp[:, D] = ((st.x * 100.0 - pb.target_cm) * pb.sw[:, None, None]).permute(2, 1, 0)  # (B, 3, M) cm
+    col = 3 * M
+    if pb.cfg.lambda_pinch > 0:
+        # d|x_i - x_j| / dq = n^T (J_i - J_j); J_q rows carry 100 sqrt(w): undo that weight
+        sw_i = (100.0 * pb.sw[pb.pinch_i])[None, None, None]  # (1, 1, 1, S)
+        sw_j = (100.0 * pb.sw[pb.pinch_j])[None, None, None]
+        dJ = J_q.index_select(3, pb.pinch_i) / sw_i - J_q.index_select(3, pb.pinch_j) / sw_j  # (B, J, 3, S)
+        S = dJ.shape[3]
+        dJ = (n_p.permute(2, 1, 0)[:, None] * dJ).sum(2)  # (B, J, S)
+        buf[:, :J, col : col + S] = pb.cfg.lambda_pinch**0.5 * 100.0 * act_p.T[:, None] * dJ
+        buf[:, D, col : col + S] = r_parts[0]
+        col += S
+    if use_self:
+        K = j_parts[0].shape[2]
+        buf[:, :J, col : col + K] = j_parts[0]
+        buf[:, D, col : col + K] = r_parts[-1]
+    HG = torch.bmm(buf, buf.transpose(1, 2))  # (B, D + 1, D + 1)
+    H, g = HG[:, :D, :D], HG[:, :D, D]
+    H.diagonal(dim1=1, dim2=2)[:, :J] += pb.cfg.lambda_psi
     g[:, :J] += pb.cfg.lambda_psi * (theta - pb.theta0)
     return H, g
 
@@ -442,12 +469,13 @@ def _build_problem(
     buf = joint_buffers(hand, dt, dev)
     kp_link = buf.keypoint_link[corr.robot_index.to(dev)]  # (M,)
     tip = corr.tip_in_matched.to(dev)
+    sw = keypoint_weights(corr, cfg, dt).to(dev).sqrt()  # (M,)
     return _Problem(
         buf=buf,
         kp_link=kp_link,
         kp_offset=buf.keypoint_offset[corr.robot_index.to(dev)],
-        kp_mask=buf.below.to(dt).T[kp_link],  # (M, J)
-        sw=keypoint_weights(corr, cfg, dt).to(dev).sqrt(),
+        kp_weight=(buf.below.to(dt)[:, kp_link] * 100.0 * sw)[:, None].expand(-1, 3, -1).contiguous(),
+        sw=sw,
         target_cm=target.permute(1, 2, 0) * 100.0,  # (M, 3, B)
         theta0=theta0.to(dev, dt),
         lower=hand.lower.to(dev, dt),
@@ -485,7 +513,7 @@ def retarget_keypoints(
     cfg = config or RetargetConfig()
     check_keypoints(keypoints)
     gmap.check_hand(hand)
-    t_start = time.perf_counter()
+    t_start, c_start = time.perf_counter(), time.process_time()
     dt = torch.float32
     dev = keypoints.device
     side: Side = "left" if hand.side == "left" else "right"
@@ -507,18 +535,24 @@ def retarget_keypoints(
         T0 = initial_wrist_pose(target, kp0, target_all[:, list(PALM_FRAME_POINTS)], R_wrist_palm, side)
         theta, R, t, st = _lm(pb, theta0.clone(), T0[:, :3, :3], T0[:, :3, 3], False, cfg.iterations)
         # second pass with the self-collision residuals, on the frames that need it
-        self_d = _self_distances(pb, st.T).amin(0)  # (N,)
+        T_all = st.T  # (L, 3, 4, N)
+        self_d = _self_distances(pb, T_all).amin(0)  # (N,)
         for _ in range(cfg.self_passes if cfg.lambda_self > 0 else 0):
             rows = torch.nonzero(self_d < 0).flatten()
             if rows.numel() == 0:
                 break
+            # the pass works on the capsule pairs that are near in one of its frames; every
+            # pair is checked after it
             sub = pb.rows(rows)
+            near = (_self_distances(sub, T_all[..., rows]) < cfg.self_near_m).any(1)  # (P,)
+            sub = sub._replace(pairs=CapsulePairs(*(v[near] for v in pb.pairs)))
             th_r, R_r, t_r, st_r = _lm(sub, theta[rows], R[rows], t[rows], True, cfg.self_iterations)
             theta[rows], R[rows], t[rows] = th_r, R_r, t_r
-            self_d[rows] = _self_distances(sub, st_r.T).amin(0)
+            T_all = T_all.index_copy(3, rows, st_r.T)
+            self_d[rows] = _self_distances(pb.rows(rows), st_r.T).amin(0)
         q_open = _relax_collision_free(pb, hand, theta, cfg.relax)
         T = make_transform(R, t)
-    seconds = time.perf_counter() - t_start
+    seconds, cpu_seconds = time.perf_counter() - t_start, time.process_time() - c_start
     with torch.no_grad():  # diagnostics, with the hand's own kinematics and self-collision pairs
         fk = hand.forward_kinematics(theta, T)
         x_robot = fk.keypoints[:, ridx]  # (N, M, 3)
@@ -537,5 +571,6 @@ def retarget_keypoints(
         self_distance_m=self_d,
         self_distance_open_m=self_d_open,
         seconds=seconds,
+        cpu_seconds=cpu_seconds,
         seconds_diagnostics=time.perf_counter() - t_start - seconds,
     )
