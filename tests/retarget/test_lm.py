@@ -166,7 +166,7 @@ def test_retarget_is_deterministic_and_batch_independent(xhand: HandModel, tiny_
     a = retarget_keypoints(xhand, tiny_map, kp, cfg)
     b = retarget_keypoints(xhand, tiny_map, kp, cfg)
     for f in dataclasses.fields(a):
-        if f.name.startswith("seconds"):
+        if f.name.endswith("seconds") or f.name.startswith("seconds"):
             continue
         assert torch.equal(getattr(a, f.name), getattr(b, f.name)), f.name
     # fixed iterations: every frame's solve is its own, whatever else is in the batch
