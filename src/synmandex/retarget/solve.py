@@ -13,11 +13,13 @@ For each frame of human keypoints ``X_H`` (N, 21, 3), in any frame ``input``:
    ``sum_i w_i |x_bar_i - T x_R_i(theta)|^2 + lambda_psi |theta - theta_0|^2 + lambda_self L_self``
    with lengths in cm, ``w_i`` = ``w_tip`` for fingertips, ``w_wrist`` for the wrist, 1
    otherwise, and ``L_self = sum max(0, margin - d)^2`` over each frame's ``self_pairs``
-   closest capsule pairs. Levenberg-Marquardt (:func:`_lm`, analytic Jacobians from
-   :mod:`synmandex.retarget.jacobian`, joints clamped into their limits after each step):
-   first ``iterations`` steps without ``L_self`` on every frame, then up to ``self_passes``
-   rounds of ``self_iterations`` steps with it on the frames whose smallest capsule-pair
-   distance is below 0 (most frames never need it, and it is the costly term). An extra
+   closest capsule pairs. Batched Levenberg-Marquardt (:func:`_lm`: kinematics batch
+   innermost, analytic Jacobians from :mod:`synmandex.retarget.jacobian`, the Gauss-Newton
+   system from one batched product, batched Cholesky, joints clamped into their limits with
+   an active set, early stop): first ``iterations`` steps without ``L_self`` on every frame,
+   then up to ``self_passes`` rounds of ``self_iterations`` steps with it on the frames
+   whose smallest capsule-pair distance is below 0 (most frames never need it, and it is the
+   costly term), over the capsule pairs near those frames. An extra
    pinch term (not in the paper's eq. ``retarget``; GeoRT's pinch criterion) adds
    ``lambda_pinch max(0, |r_i - r_j| - pinch_robot_m)^2`` for every thumb-finger pair whose
    human fingertips are closer than ``pinch_human_m``.
