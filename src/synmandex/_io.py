@@ -18,7 +18,9 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> None:
     """Create ``path`` atomically: ``write(tmp)`` fills a temporary file, which is then renamed.
 
     The temporary file has the target's suffix (``np.savez`` and friends append theirs
-    otherwise) and lives in the target's folder, which is created when missing.
+    otherwise) and lives in the target's folder, which is created when missing. The file gets
+    the permissions a plain ``open`` would give it (0o666 less the umask), not the private
+    0o600 of a temporary file.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -27,6 +29,9 @@ def atomic_write(path: str | Path, write: Callable[[Path], object]) -> None:
     tmp = Path(name)
     try:
         write(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        tmp.chmod(0o666 & ~umask)
         tmp.replace(path)
     finally:
         tmp.unlink(missing_ok=True)
