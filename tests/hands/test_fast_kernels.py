@@ -162,3 +162,72 @@ def test_compiled_pair_kernel_matches_eager(gen: torch.Generator) -> None:
     torch.testing.assert_close(compiled, eager, atol=1e-12, rtol=0)
     for g_c, g_e in zip(_grads(compiled, a, d), _grads(eager, a, d), strict=True):
         torch.testing.assert_close(g_c, g_e, atol=1e-10, rtol=0)
+
+
+def test_self_collision_kernel_matches_eager_path(gen: torch.Generator) -> None:
+    """The whole-query kernel (what compile=True compiles) equals the SoA path, uncompiled."""
+    hand = get_hand("xhand_right")
+    B = 7
+    q = hand.sample_q(B, gen)
+    T = torch.eye(4, dtype=torch.float64).repeat(B, 1, 1)
+    T[:, :3, 3] = torch.tensor([0.3, -0.2, 0.8], dtype=torch.float64)
+    with torch.no_grad():
+        fk = hand.forward_kinematics(q, T)
+        b = hand._buf(q)
+        out = col.self_collision_kernel(
+            fk.T_world_link,
+            b.cap_link,
+            b.cap_a,
+            b.cap_b - b.cap_a,
+            b.pair_i,
+            b.pair_j,
+            b.pair_r,
+            b.pair_gather,
+        )
+        torch.testing.assert_close(out, hand.self_collision_distance(fk), atol=1e-12, rtol=0)
+
+
+def test_pair_filter_keeps_every_pair_that_comes_close(gen: torch.Generator) -> None:
+    """Capsule pairs dropped by the sampled + refined filter stay beyond the margin in fresh samples."""
+    from synmandex.hands import HandConfig
+
+    full = get_hand("xhand_left", HandConfig(pair_samples=0))
+    pruned = get_hand("xhand_left", HandConfig(pair_margin=0.01))
+    kept = set(zip(pruned._buffers64.pair_i.tolist(), pruned._buffers64.pair_j.tolist(), strict=True))
+    bf = full._buffers64
+    assert len(kept) < bf.pair_i.shape[0]
+    q = full.sample_q(4096, gen)
+    with torch.no_grad():
+        caps = full.capsules(full.forward_kinematics(q))
+        d = col.capsule_pair_distance(caps, caps, bf.pair_i, bf.pair_j).min(dim=0).values  # (Pp,)
+    dropped = torch.tensor(
+        [(i, j) not in kept for i, j in zip(bf.pair_i.tolist(), bf.pair_j.tolist(), strict=True)]
+    )
+    assert dropped.any()
+    assert float(d[dropped].min()) > 0.01 - 1e-9
+    # the filter drops pairs, never whole hands' worth of close pairs: every link pair that
+    # touches in the fresh samples is reported
+    close = {
+        (int(bf.cap_link[i]), int(bf.cap_link[j]))
+        for i, j, dd in zip(bf.pair_i, bf.pair_j, d, strict=True)
+        if dd < 0
+    }
+    names = {(pruned.link_index(x), pruned.link_index(y)) for x, y in pruned.self_collision_pairs}
+    assert close <= names
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # torch internals, on importing inductor
+def test_compiled_hand_queries_match_eager(gen: torch.Generator) -> None:
+    """HandConfig(compile=True): FK and the whole self-collision query (no autograd) equal eager."""
+    pytest.importorskip("torch._inductor")
+    from synmandex.hands import HandConfig
+
+    eager = get_hand("xhand_right")
+    compiled = get_hand("xhand_right", HandConfig(compile=True))
+    q = eager.sample_q(9, gen, dtype=torch.float32)
+    with torch.inference_mode():
+        fk_e, fk_c = eager.forward_kinematics(q), compiled.forward_kinematics(q)
+        torch.testing.assert_close(fk_c.T_world_link, fk_e.T_world_link, atol=1e-6, rtol=0)
+        sc_e, sc_c = eager.self_collision_distance(fk_e), compiled.self_collision_distance(fk_c)
+        torch.testing.assert_close(sc_c, sc_e, atol=1e-6, rtol=0)

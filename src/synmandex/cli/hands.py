@@ -95,12 +95,21 @@ def fit_cmd(
     target_protrusion_mm: Annotated[
         float, typer.Option("--target-protrusion-mm", help="Per-link protrusion p95 (mm) to stop at.")
     ] = 2.6,
+    links: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--link",
+            help="Refit only this rigid body (repeatable, URDF only); others are kept from the --out file.",
+        ),
+    ] = None,
 ) -> None:
     """Fit capsules to each rigid body of a vendor URDF (or MJCF, ``.xml``) and write them as YAML.
 
     For an MJCF file ``--root`` names the hand's root body; every mesh geom below it is fitted.
     """
-    from synmandex.errors import ConfigError
+    import yaml
+
+    from synmandex.errors import AssetNotFoundError, ConfigError
     from synmandex.hands.fitting import FitConfig, primitives_to_yaml
     from synmandex.hands.vendor import fit_mjcf_primitives, fit_vendor_primitives
 
@@ -110,13 +119,23 @@ def fit_cmd(
         target_coverage=target_coverage,
         target_protrusion_p95_mm=target_protrusion_mm,
     )
+    previous = None
+    if links:
+        if vendor_urdf.suffix.lower() == ".xml":
+            raise ConfigError("--link refits bodies of a URDF; fit an MJCF file whole")
+        if not out.is_file():
+            raise AssetNotFoundError(f"--link keeps the other links from --out, which does not exist: {out}")
+        previous = yaml.safe_load(out.read_text())
     if vendor_urdf.suffix.lower() == ".xml":
         if root is None:
             raise ConfigError("an MJCF description needs --root, the hand's root body")
         fits = fit_mjcf_primitives(vendor_urdf, root, cfg)
     else:
-        fits = fit_vendor_primitives(vendor_urdf, root, cfg)
-    out.write_text(primitives_to_yaml(fits, vendor_urdf.name, cfg))
+        fits = fit_vendor_primitives(vendor_urdf, root, cfg, links or None)
+    text = primitives_to_yaml(fits, vendor_urdf.name, cfg, previous)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(out)
     for body, (caps, st) in fits.items():
         typer.echo(
             f"{body:<34} {len(caps)} capsules  cov {st.coverage_frac_within_2mm:.3f}"

@@ -387,8 +387,8 @@ def _pair_backward(
 _COMPILED: dict[str, Any] = {}
 
 
-def _compiled(name: str, fn: Any) -> Any:
-    """``torch.compile(fn)``, built once per process on first use."""
+def compiled_kernel(name: str, fn: Any) -> Any:
+    """``torch.compile(fn, dynamic=True)``, built once per process on first use (by ``name``)."""
     if name not in _COMPILED:
         _COMPILED[name] = torch.compile(fn, dynamic=True)
     return _COMPILED[name]
@@ -400,7 +400,7 @@ class _CapsulePairDistance(torch.autograd.Function):
     @staticmethod
     def forward(ctx: Any, *args: Any) -> torch.Tensor:
         a1, d1, a2, d2, index1, index2, compiled = args
-        fwd = _compiled("pair_forward", _pair_forward) if compiled else _pair_forward
+        fwd = compiled_kernel("pair_forward", _pair_forward) if compiled else _pair_forward
         n, w, s, t = fwd(a1, d1, a2, d2, index1, index2)
         if any(ctx.needs_input_grad[:4]):
             ctx.save_for_backward(w.div_(n[:, None]), s, t, index1, index2)
@@ -412,7 +412,62 @@ class _CapsulePairDistance(torch.autograd.Function):
     def backward(ctx: Any, *grads: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
         (g,) = grads  # (P, B)
         u, s, t, index1, index2 = ctx.saved_tensors
-        bwd = _compiled("pair_backward", _pair_backward) if ctx.compiled else _pair_backward
+        bwd = compiled_kernel("pair_backward", _pair_backward) if ctx.compiled else _pair_backward
         out = bwd(u, g, s, t, index1, index2, *ctx.sizes)
         need = ctx.needs_input_grad
         return (*(o if n else None for o, n in zip(out, need[:4], strict=True)), None, None, None)
+
+
+# ---------------------------------------------------------------------------------------
+# whole-query kernels for torch.compile (HandConfig(compile=True), no autograd): written as
+# gathers and pointwise maths so that inductor fuses each into one or two loops
+
+
+def self_collision_kernel(
+    T_world_link: torch.Tensor,
+    cap_link: torch.Tensor,
+    cap_a: torch.Tensor,
+    cap_d: torch.Tensor,
+    pair_i: torch.Tensor,
+    pair_j: torch.Tensor,
+    pair_r: torch.Tensor,
+    pair_gather: torch.Tensor,
+) -> torch.Tensor:
+    """Link-pair self-collision distances straight from link poses (same values as the eager path).
+
+    Steps: pose every capsule's start point and axis (``R a + t``, ``R d``); for every capsule
+    pair the closest points of the two axes (the clamp form of
+    :func:`capsule_pair_distance_soa`) and ``|w| - r_i - r_j``; the minimum over each link
+    pair's capsule pairs (``pair_gather`` rows, padded with the index ``Pp`` of a +inf column).
+
+    Args:
+        T_world_link: (B, L, 4, 4) link poses.
+        cap_link: (C,) long link of each capsule; cap_a, cap_d: (C, 3) start point and axis
+            ``b - a`` in the link frame.
+        pair_i, pair_j: (Pp,) long capsule indices; pair_r: (Pp,) ``r_i + r_j``.
+        pair_gather: (pairs, M) long rows of each link pair's capsule pairs.
+
+    Returns:
+        (B, pairs) signed distances.
+    """
+    R = T_world_link[:, cap_link, :3, :3]  # (B, C, 3, 3)
+    a = (R * cap_a[None, :, None, :]).sum(-1) + T_world_link[:, cap_link, :3, 3]  # (B, C, 3)
+    d = (R * cap_d[None, :, None, :]).sum(-1)  # (B, C, 3)
+    eps = 1e-14
+    D1, D2 = d[:, pair_i], d[:, pair_j]  # (B, Pp, 3)
+    Rv = a[:, pair_i] - a[:, pair_j]  # (B, Pp, 3)
+    aa = (D1 * D1).sum(-1)  # (B, Pp)
+    ee = (D2 * D2).sum(-1)
+    bb = (D1 * D2).sum(-1)
+    cc = (D1 * Rv).sum(-1)
+    ff = (D2 * Rv).sum(-1)
+    ae = aa * ee
+    denom = ae - bb * bb
+    s = torch.where(denom > eps * (ae + eps), (bb * ff - cc * ee) / denom.clamp_min(eps), 0.0).clamp(0, 1)
+    t = ((bb * s + ff) / ee.clamp_min(eps)).clamp(0, 1)
+    s = ((bb * t - cc) / aa.clamp_min(eps)).clamp(0, 1)
+    w = Rv + s[..., None] * D1 - t[..., None] * D2  # (B, Pp, 3)
+    dist = torch.sqrt((w * w).sum(-1) + _EPS) - pair_r  # (B, Pp)
+    dist = torch.cat([dist, torch.full_like(dist[:, :1], math.inf)], dim=1)  # (B, Pp + 1)
+    out: torch.Tensor = dist[:, pair_gather].amin(dim=-1)  # (B, pairs)
+    return out

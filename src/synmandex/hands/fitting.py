@@ -21,6 +21,8 @@ how far the primitives' outer surface sticks out of the mesh.
 from __future__ import annotations
 
 import dataclasses
+import logging
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -31,6 +33,8 @@ from synmandex.config import Config, require_in_range, require_positive
 from synmandex.errors import ConfigError, MeshError
 from synmandex.hands.collision import capsules_signed_distance_np, sample_capsule_surface
 from synmandex.hands.description import KinematicTree, LinkSpec, MeshRef
+
+_log = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,8 +47,8 @@ class FitConfig(Config):
     iterations: int = 300
     learning_rate: float = 1e-3
     coverage_margin_mm: float = 0.8
-    protrusion_margin_mm: float = 1.2
-    protrusion_weight: float = 3.0
+    protrusion_margin_mm: float = 1.6
+    protrusion_weight: float = 1.5
     grid_spacing_mm: float = 1.5
     target_coverage: float = 0.965
     target_protrusion_p95_mm: float = 2.6
@@ -274,15 +278,36 @@ def _capsule_points(params: torch.Tensor, s: torch.Tensor, u: torch.Tensor) -> t
     return a + side * axis + r * direction  # (K, n, 3)
 
 
-def _coverage_distance(points: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
-    """Signed distance (P,) of points (P, 3) to the union of capsules ``params (K, 7)``."""
+def _capsule_distances(points: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
+    """Signed distance (P, K) of points (P, 3) to each capsule of ``params (K, 7)``."""
     a, b, r = params[:, 0:3], params[:, 3:6], params[:, 6].abs()
     ab = b - a  # (K, 3)
     ap = points[:, None] - a[None]  # (P, K, 3)
     t = ((ap * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)).clamp(0, 1)  # (P, K)
-    d = torch.linalg.norm(ap - t[..., None] * ab, dim=-1) - r  # (P, K)
-    vals: torch.Tensor = d.min(dim=1).values
+    d: torch.Tensor = torch.linalg.norm(ap - t[..., None] * ab, dim=-1) - r  # (P, K)
+    return d
+
+
+def _coverage_distance(points: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
+    """Signed distance (P,) of points (P, 3) to the union of capsules ``params (K, 7)``.
+
+    The nearest capsule is chosen without autograd and only its distance recomputed with
+    it (the same value and gradient as the minimum, a (P, 3) backward pass instead of (P, K, 3)).
+    """
+    with torch.no_grad():
+        nearest = _capsule_distances(points, params).argmin(dim=1)  # (P,)
+    vals: torch.Tensor = _capsule_distances_paired(points, params[nearest])
     return vals
+
+
+def _capsule_distances_paired(points: torch.Tensor, params: torch.Tensor) -> torch.Tensor:
+    """Signed distance (P,) of each point (P, 3) to its own capsule, ``params (P, 7)``."""
+    a, b, r = params[:, 0:3], params[:, 3:6], params[:, 6].abs()
+    ab = b - a  # (P, 3)
+    ap = points - a  # (P, 3)
+    t = ((ap * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)).clamp(0, 1)  # (P,)
+    d: torch.Tensor = torch.linalg.norm(ap - t[:, None] * ab, dim=-1) - r  # (P,)
+    return d
 
 
 def union_surface_points(
@@ -344,22 +369,83 @@ def _optimise(
     cfg: FitConfig,
     rng: np.random.Generator,
 ) -> np.ndarray:
-    params = torch.tensor(params0, dtype=torch.float64, requires_grad=True)
+    """Adam on ``coverage + w * protrusion`` from capsules ``params0 (K, 7)``; returns (K, 7).
+
+    Protrusion counts only capsule samples on the union's outer surface (a sample inside
+    another capsule is masked out, recomputed every step without autograd), so capsules may
+    overlap freely, e.g. to fill a hollow part from inside. The learning rate decays
+    (cosine) to a tenth of ``learning_rate``.
+    """
+    f32 = torch.float32  # float32 is plenty for mm-level fits and twice as fast
+    params = torch.tensor(params0, dtype=f32, requires_grad=True)
     s_np, u_np = _capsule_surface_local(256, rng)
-    s, u = torch.as_tensor(s_np), torch.as_tensor(u_np)
+    s, u = torch.as_tensor(s_np, dtype=f32), torch.as_tensor(u_np, dtype=f32)
+    surf, values = surf.to(f32), values.to(f32)
     opt = torch.optim.Adam([params], lr=cfg.learning_rate)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, cfg.iterations, eta_min=0.1 * cfg.learning_rate)
     cm, pm = cfg.coverage_margin_mm * 1e-3, cfg.protrusion_margin_mm * 1e-3
+    K, n = params0.shape[0], s.shape[0]
+    own = torch.arange(K).repeat_interleave(n)  # (K n,) the capsule each sample lies on
     for _ in range(cfg.iterations):
         opt.zero_grad()
         cov = torch.relu(_coverage_distance(surf, params) - cm)
-        pts = _capsule_points(params, s, u).reshape(-1, 3)
-        prot = torch.relu(_grid_lookup(sdf, values, pts) - pm)
+        pts = _capsule_points(params, s, u).reshape(-1, 3)  # (K n, 3)
+        with torch.no_grad():
+            if K > 1:
+                d = _capsule_distances(pts, params)  # (K n, K)
+                d[torch.arange(K * n), own] = math.inf
+                outer = (d.min(dim=1).values > -1e-4).to(pts.dtype)  # (K n,) on the union surface
+            else:
+                outer = torch.ones(K * n, dtype=pts.dtype)
+        prot = torch.relu(_grid_lookup(sdf, values, pts) - pm) * outer
         loss = (cov**2).mean() * 1e6 + cfg.protrusion_weight * (prot**2).mean() * 1e6
         torch.autograd.backward(loss)
         opt.step()
-    out: np.ndarray = params.detach().numpy().copy()
+        sched.step()
+    out: np.ndarray = params.detach().double().numpy().copy()
     out[:, 6] = np.abs(out[:, 6])
     return out
+
+
+def _add_capsule(
+    params: np.ndarray, points: np.ndarray, sdf: MeshSdf, values: torch.Tensor, neighbourhood: float
+) -> np.ndarray:
+    """``params (K, 7)`` plus one capsule (K + 1, 7) over the worst-covered surface points.
+
+    The new capsule is laid along the principal axis of the uncovered points (more than
+    2 mm outside the capsules) within ``neighbourhood`` (m) of the farthest one, moved
+    inwards along the mesh normal (the grid's gradient) by its radius: half the patch's
+    smallest extent, 1.5 mm at least, at most the depth the mesh allows there.
+    """
+    d = capsules_signed_distance_np(points, params[:, 0:3], params[:, 3:6], params[:, 6]).min(axis=1)  # (P,)
+    worst = points[int(np.argmax(d))]
+    sel = points[(d > 2e-3) & (np.linalg.norm(points - worst, axis=1) < neighbourhood)]
+    if len(sel) < 4:
+        sel = points[np.argsort(np.linalg.norm(points - worst, axis=1))[:8]]
+    x = torch.tensor(sel, dtype=torch.float64, requires_grad=True)
+    torch.autograd.backward(_grid_lookup(sdf, values, x).sum())
+    assert x.grad is not None
+    normal = x.grad.mean(0).numpy()
+    normal /= max(float(np.linalg.norm(normal)), 1e-12)
+    c = sel.mean(0)
+    _, _, vt = np.linalg.svd(sel - c, full_matrices=False)
+    proj = (sel - c) @ vt.T  # (n, 3)
+    lo, hi = proj.min(0), proj.max(0)
+    mid = c + vt.T @ ((lo + hi) / 2)
+    r = max(float(hi[1] - lo[1]) / 2, 1.5e-3)
+    # no deeper than the mesh: probe the grid along the inward normal
+    depth = np.linspace(0.0, 0.03, 31)
+    probe = torch.as_tensor(mid[None] - depth[:, None] * normal[None])
+    inside = (_grid_lookup(sdf, values, probe) < 0).numpy()
+    if inside.any():
+        first = int(np.argmax(inside))
+        run = first + int(np.argmin(inside[first:])) if not inside[first:].all() else len(inside)
+        r = min(r, max(1e-3, (depth[run - 1] - depth[first]) / 2 + 0.5e-3))
+    centre = mid - r * normal
+    half = max(0.0, float(hi[0] - lo[0]) / 2 - r)
+    axis = vt[0]
+    row = np.concatenate([centre - half * axis, centre + half * axis, [r]])
+    return np.concatenate([params, row[None]])
 
 
 def fit_link_capsules(
@@ -372,10 +458,18 @@ def fit_link_capsules(
     sdf = build_mesh_sdf(vertices, faces, cfg.grid_spacing_mm * 1e-3)
     values = torch.as_tensor(sdf.values)
     surf = torch.as_tensor(surf_np)
+    size = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
     best: tuple[tuple[float, float], list[CapsuleSpec], FitStats] | None = None
+    grown: np.ndarray | None = None  # the best fit with k - 1 capsules, to grow by one
     for k in range(cfg.min_capsules, cfg.max_capsules + 1):
-        for planar in (False, True) if k > 1 else (False,):
-            params = _optimise(_init_capsules(surf_np, k, rng, planar), surf, sdf, values, cfg, rng)
+        # fresh k-means starts while few capsules are tried; then only grow the best fit
+        fresh = ((False, True) if k > 1 else (False,)) if k <= 4 or grown is None else ()
+        starts = [_init_capsules(surf_np, k, rng, planar) for planar in fresh]
+        if grown is not None:
+            starts.append(_add_capsule(grown, surf_np, sdf, values, 0.2 * size))
+        best_k: tuple[tuple[float, float], np.ndarray] | None = None
+        for start in starts:
+            params = _optimise(start, surf, sdf, values, cfg, rng)
             caps = [
                 CapsuleSpec(link, (p[0], p[1], p[2]), (p[3], p[4], p[5]), p[6])
                 for p in (tuple(float(v) for v in row) for row in params)
@@ -386,8 +480,19 @@ def fit_link_capsules(
                 0.0, stats.protrusion_p95_mm - cfg.target_protrusion_p95_mm
             )
             score = (miss, stats.protrusion_p95_mm)
+            if best_k is None or score < best_k[0]:
+                best_k = (score, params)
             if best is None or score < best[0]:
                 best = (score, caps, stats)
+            _log.info(
+                "%s: %d capsules, coverage %.3f, protrusion p95 %.2f mm",
+                link,
+                k,
+                stats.coverage_frac_within_2mm,
+                stats.protrusion_p95_mm,
+            )
+        assert best_k is not None
+        grown = best_k[1]
         if best is not None and best[0][0] == 0.0:
             return best[1], best[2]
     assert best is not None
@@ -420,29 +525,50 @@ def link_mesh_size(link: LinkSpec) -> float:
 
 
 def primitives_to_yaml(
-    fits: dict[str, tuple[list[CapsuleSpec], FitStats]], source: str, cfg: FitConfig
+    fits: dict[str, tuple[list[CapsuleSpec], FitStats]],
+    source: str,
+    cfg: FitConfig,
+    previous: dict[str, Any] | None = None,
 ) -> str:
-    """Serialise fitted primitives (and their fit figures) as the YAML a hand description reads."""
+    """Serialise fitted primitives (and their fit figures) as the YAML a hand description reads.
+
+    With ``previous`` (a primitives YAML document read back), only the links in ``fits`` are
+    replaced; the others are kept as they were, and every link records its own ``fit_config``.
+    """
     import yaml
 
-    doc = {
+    def entry(caps: list[CapsuleSpec], st: FitStats) -> dict[str, Any]:
+        return {
+            "stats": {k: round(float(v), 4) for k, v in dataclasses.asdict(st).items()},
+            "capsules": [
+                {
+                    "a": [round(v, 6) for v in c.a],
+                    "b": [round(v, 6) for v in c.b],
+                    "radius": round(c.radius, 6),
+                }
+                for c in caps
+            ],
+        }
+
+    doc: dict[str, Any] = {
         "generated_by": f"synmandex hands fit-primitives {source}",
         "source": source,
         "units": "metres, link frames",
-        "fit_config": cfg.to_dict(),
-        "links": {
-            name: {
-                "stats": {k: round(float(v), 4) for k, v in dataclasses.asdict(st).items()},
-                "capsules": [
-                    {
-                        "a": [round(v, 6) for v in c.a],
-                        "b": [round(v, 6) for v in c.b],
-                        "radius": round(c.radius, 6),
-                    }
-                    for c in caps
-                ],
-            }
-            for name, (caps, st) in fits.items()
-        },
     }
+    if previous is None:
+        doc["fit_config"] = cfg.to_dict()
+        doc["links"] = {name: entry(caps, st) for name, (caps, st) in fits.items()}
+    else:
+        links: dict[str, Any] = {}
+        old_cfg = previous.get("fit_config")
+        for name, old in previous["links"].items():
+            if name in fits:
+                links[name] = {"fit_config": cfg.to_dict(), **entry(*fits[name])}
+            else:
+                links[name] = {"fit_config": old.get("fit_config", old_cfg), **old}
+        for name, fit in fits.items():
+            if name not in links:
+                links[name] = {"fit_config": cfg.to_dict(), **entry(*fit)}
+        doc["generated_by"] += f" (links refitted: {', '.join(fits)})"
+        doc["links"] = links
     return yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=110)

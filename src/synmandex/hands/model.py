@@ -55,15 +55,19 @@ class HandConfig(Config):
     ``num_surface_points`` points are spread over the capsules (placed with ``seed``).
     Self-collision checks keep only capsule pairs that come within ``pair_margin`` (m) of
     each other in at least one of ``pair_samples`` random in-limit configurations (plus the
-    open pose); ``pair_samples = 0`` keeps every pair of non-adjacent links.
-    ``compile = True`` runs the self-collision kernel through ``torch.compile``
-    (opt-in: needs a C++ compiler, compiles on first use; same values as the eager path).
+    open pose), each pair's closest sample then refined by projected gradient descent on its
+    own distance; ``pair_samples = 0`` keeps every pair of non-adjacent links.
+    ``compile = True`` runs the self-collision query and the FK through ``torch.compile``
+    (opt-in: needs a C++ compiler, compiles on first use, minutes on a small machine; same
+    values as the eager path up to float rounding): without autograd the whole query (capsule
+    poses, pair distances, link-pair minimum) is one compiled kernel, with autograd the pair
+    kernel's forward and backward are.
     """
 
     num_surface_points: int = 1024
     seed: int = 0
     pair_samples: int = 2048
-    pair_margin: float = 0.03
+    pair_margin: float = 0.01
     compile: bool = False
 
     def __post_init__(self) -> None:
@@ -391,15 +395,57 @@ class HandModel:
         link = torch.as_tensor(cap_link)
         ti, tj = torch.as_tensor(ci), torch.as_tensor(cj)
         best = torch.full((len(ci),), math.inf, dtype=torch.float64)
+        q_best = q[:1].repeat(len(ci), 1)  # (Pp, J) the closest sample of every pair
         for chunk in torch.split(q, 512):
             T = forward_kinematics(chunk, kin)  # (S, L, 4, 4)
             A = points_on_links(T, link, torch.as_tensor(a))  # (S, C, 3)
             Bp = points_on_links(T, link, torch.as_tensor(b))  # (S, C, 3)
             caps = col.Capsules(A, Bp, torch.as_tensor(r), link)
-            d = col.capsule_pair_distance(caps, caps, ti, tj)  # (S, Pp)
-            best = torch.minimum(best, d.min(dim=0).values)
+            d_min, arg = col.capsule_pair_distance(caps, caps, ti, tj).min(dim=0)  # (Pp,) each
+            closer = d_min < best
+            best = torch.where(closer, d_min, best)
+            q_best[closer] = chunk[arg[closer]]
+        best = torch.minimum(best, self._refine_pair_distance(kin, link, a, b, r, ti, tj, q_best))
         mask: np.ndarray = (best < self.config.pair_margin).numpy()
         return mask
+
+    def _refine_pair_distance(
+        self,
+        kin: KinematicBuffers,
+        link: torch.Tensor,
+        a: np.ndarray,
+        b: np.ndarray,
+        r: np.ndarray,
+        ti: torch.Tensor,
+        tj: torch.Tensor,
+        q0: torch.Tensor,
+        steps: int = 40,
+    ) -> torch.Tensor:
+        """Smallest distance (Pp,) of each capsule pair found by descending from ``q0 (Pp, J)``.
+
+        Projected gradient descent (Adam, joint limits by clamping) on each pair's own
+        distance, one configuration per pair, so pairs that come close only in a corner of
+        the joint space the samples missed are still found.
+        """
+        q = q0.clone().requires_grad_(True)
+        opt = torch.optim.Adam([q], lr=0.05)
+        rows = torch.arange(len(ti))
+        best = torch.full((len(ti),), math.inf, dtype=torch.float64)
+        a_t, b_t, r_t = torch.as_tensor(a), torch.as_tensor(b), torch.as_tensor(r)
+        for _ in range(steps):
+            T = forward_kinematics(q, kin)  # (Pp, L, 4, 4)
+            A = points_on_links(T, link, a_t)  # (Pp, C, 3)
+            Bp = points_on_links(T, link, b_t)
+            d = col.capsule_capsule_distance(
+                A[rows, ti], Bp[rows, ti], r_t[ti], A[rows, tj], Bp[rows, tj], r_t[tj]
+            )
+            best = torch.minimum(best, d.detach())  # (Pp,)
+            opt.zero_grad()
+            torch.autograd.backward(d.sum())
+            opt.step()
+            with torch.no_grad():
+                q.copy_(torch.maximum(torch.minimum(q, self.upper), self.lower))
+        return best
 
     def _collision_pairs(self, cap_link: np.ndarray) -> list[tuple[int, int]]:
         has = set(cap_link.tolist())
@@ -448,6 +494,11 @@ class HandModel:
             with torch.inference_mode(False):  # normal tensors even when first called in inference mode
                 self._cache[key] = _Buffers(b.kin.to(like.device, like.dtype), *(f(t) for t in b[1:]))
         return self._cache[key]
+
+    def _compiled_inference(self, *xs: torch.Tensor | None) -> bool:
+        """Whether a query runs its ``torch.compile``d kernel: ``config.compile`` and no autograd."""
+        grad = torch.is_grad_enabled() and any(x is not None and x.requires_grad for x in xs)
+        return self.config.compile and not grad
 
     # ------------------------------------------------------------------ properties
     @property
@@ -543,7 +594,10 @@ class HandModel:
                 tuple(T_world_wrist.shape) if isinstance(T_world_wrist, torch.Tensor) else type(T_world_wrist)
             )
             raise ShapeError(f"T_world_wrist must have shape ({q.shape[0]}, 4, 4), got {shape}")
-        T = forward_kinematics(q, b.kin, T_world_wrist)  # (B, L, 4, 4) in the world (or wrist) frame
+        fk_fn = forward_kinematics
+        if self._compiled_inference(q, T_world_wrist):
+            fk_fn = col.compiled_kernel("forward_kinematics", forward_kinematics)
+        T = fk_fn(q, b.kin, T_world_wrist)  # (B, L, 4, 4) in the world (or wrist) frame
         kp = points_on_links(T, b.kp_link, b.kp_offset)  # (B, N, 3)
         return HandFK(T, kp)
 
@@ -614,6 +668,19 @@ class HandModel:
         Each column is the minimum over the two links' capsule pairs; negative means overlap.
         """
         b = self._buf(fk.T_world_link)
+        if self._compiled_inference(fk.T_world_link):
+            kernel = col.compiled_kernel("self_collision", col.self_collision_kernel)
+            out: torch.Tensor = kernel(
+                fk.T_world_link,
+                b.cap_link,
+                b.cap_a,
+                b.cap_b - b.cap_a,
+                b.pair_i,
+                b.pair_j,
+                b.pair_r,
+                b.pair_gather,
+            )
+            return out  # (B, pairs)
         a, ax = self._capsule_axes(fk)  # (C, 3, B)
         n = col.capsule_pair_distance_soa(a, ax, a, ax, b.pair_i, b.pair_j, self.config.compile)  # (Pp, B)
         d = n - b.pair_r[:, None]  # (Pp, B) signed distances

@@ -220,16 +220,34 @@ def compare_to_vendor(
 
 
 def fit_vendor_primitives(
-    vendor_urdf: str | Path, root: str | None = None, config: FitConfig | None = None
+    vendor_urdf: str | Path,
+    root: str | None = None,
+    config: FitConfig | None = None,
+    bodies: list[str] | None = None,
 ) -> dict[str, tuple[list[CapsuleSpec], FitStats]]:
-    """Fit capsules to every rigid body of a vendor URDF (below ``root``), markers skipped."""
+    """Fit capsules to every rigid body of a vendor URDF (below ``root``), markers skipped,
+    or only to ``bodies``.
+
+    Raises:
+        DescriptionError: ``root`` or a name in ``bodies`` is not there.
+    """
     tree = parse_urdf(vendor_urdf, check_meshes=True)
     if root is not None:
         if root not in tree.link_names:
             raise DescriptionError(f"{vendor_urdf}: no link {root!r}; links: {', '.join(tree.link_names)}")
         tree = tree.subtree(root)
     cfg = config or FitConfig()
-    return {body: fit_link_capsules(body, v, f, cfg) for body, (v, f) in body_meshes(tree).items()}
+    meshes = body_meshes(tree)
+    unknown = sorted(set(bodies or ()) - set(meshes))
+    if unknown:
+        raise DescriptionError(
+            f"{vendor_urdf}: no collision body {unknown}; bodies with meshes: {', '.join(meshes)}"
+        )
+    return {
+        body: fit_link_capsules(body, v, f, cfg)
+        for body, (v, f) in meshes.items()
+        if bodies is None or body in bodies
+    }
 
 
 def mjcf_body_meshes(mjcf: str | Path, root_body: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
