@@ -1,7 +1,9 @@
 """Hand model speed: FK, FK + surface points + self-collision, SDF queries (forward and backward).
 
 Run: ``make bench`` or ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_hands.py``
-(``--compiled`` adds rows for ``HandConfig(compile=True)``, which compiles for minutes first).
+(``--compiled`` adds rows for ``HandConfig(compile=True)``, which compiles for minutes first;
+``--threads N`` sets torch's threads; ``--acceptance-only`` stops after the FK + surface
+points + self-collision rows).
 ``*_reference_ms`` rows time the reference kernels (``collision.union_signed_distance``,
 ``collision.capsule_capsule_distance``) on the same inputs, for the speed-up. ``*_cpu_ms``
 rows are the best process CPU time of the same call (on a shared machine the wall time also
@@ -58,8 +60,12 @@ def fk_surface_self(hand: HandModel, results: dict[str, object], prefix: str, ge
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--compiled", action="store_true", help="also time HandConfig(compile=True)")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    parser.add_argument(
+        "--acceptance-only", action="store_true", help="only FK + surface points + self-collision"
+    )
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    torch.set_num_threads(args.threads)
     hand = get_hand("xhand_right")
     results: dict[str, object] = {
         "hand": hand.name,
@@ -67,6 +73,7 @@ def main() -> None:
         "num_capsules": int(hand.capsule_link_index.shape[0]),
         "num_self_collision_pairs": len(hand.self_collision_pairs),
         "num_self_collision_capsule_pairs": int(hand._buffers64.pair_i.shape[0]),
+        "torch_threads": torch.get_num_threads(),
         "load": [round(x, 2) for x in os.getloadavg()],
     }
     gen = torch.Generator().manual_seed(0)
@@ -79,6 +86,10 @@ def main() -> None:
             compiled.self_collision_distance(compiled.forward_kinematics(q2))
         results["compiled_first_call_s"] = round(time.perf_counter() - t0, 1)
         fk_surface_self(compiled, results, "compiled_", gen)
+    if args.acceptance_only:
+        results["load_end"] = [round(x, 2) for x in os.getloadavg()]
+        emit("hands", results)
+        return
     for B in (240, 1024):
         q = hand.sample_q(B, gen, dtype=torch.float32)
         T = torch.eye(4).expand(B, 4, 4).contiguous()

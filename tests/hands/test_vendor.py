@@ -75,11 +75,10 @@ def test_compare_reports_fit_within_targets(side: str, assets_dir: Path) -> None
     assert rep.joint_sign_flips == []
     assert rep.coverage_frac_within_2mm >= 0.95
     assert rep.protrusion_p95_mm <= 3.0
-    # every finger link on its own; the palm (a rounded box) is the known weak spot of a
-    # capsule model: reported in BENCHMARKS.md, not asserted per link
+    # the acceptance thresholds hold for every collision body on its own, the palm included
     for link in get_hand(f"xhand_{side}").collision_links:
-        if link == f"{side}_hand_link":
-            continue
         lc = rep.links[link]
         assert lc.coverage_frac_within_2mm is not None, link
-        assert lc.coverage_frac_within_2mm >= 0.9, link
+        assert lc.coverage_frac_within_2mm >= 0.95, (link, lc)
+        assert lc.protrusion_p95_mm is not None, link
+        assert lc.protrusion_p95_mm <= 3.0, (link, lc)

@@ -342,13 +342,14 @@ def _pair_forward(
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Forward of :func:`capsule_pair_distance_soa`: ``(|w| (P, B), w (P, 3, B), s, t (P, 1, B))``."""
     eps = 1e-14
-    inv_aa = 1.0 / _dot3(d1, d1).clamp_min(eps)  # (C1, B)
-    inv_ee = 1.0 / _dot3(d2, d2).clamp_min(eps)  # (C2, B)
+    aa_c, ee_c = _dot3(d1, d1), _dot3(d2, d2)  # (C1, B), (C2, B) squared axis lengths
+    inv_aa = 1.0 / aa_c.clamp_min(eps)  # (C1, B)
+    inv_ee = 1.0 / ee_c.clamp_min(eps)  # (C2, B)
     D1 = d1.index_select(0, i)  # (P, 3, B)
     D2 = d2.index_select(0, j)
     R = a1.index_select(0, i) - a2.index_select(0, j)  # (P, 3, B)
-    aa = _dot3(D1, D1)  # (P, B) |d1|^2
-    ee = _dot3(D2, D2)
+    aa = aa_c.index_select(0, i)  # (P, B) |d1|^2, gathered per capsule, not per pair
+    ee = ee_c.index_select(0, j)
     bb = _dot3(D1, D2)
     cc = _dot3(D1, R)
     ff = _dot3(D2, R)

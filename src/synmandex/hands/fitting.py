@@ -337,7 +337,11 @@ def union_surface_points(
 
 
 def fit_statistics(
-    mesh_points: np.ndarray, sdf: MeshSdf, caps: Sequence[CapsuleSpec], rng: np.random.Generator
+    mesh_points: np.ndarray,
+    sdf: MeshSdf,
+    caps: Sequence[CapsuleSpec],
+    rng: np.random.Generator,
+    samples_per_capsule: int = 1500,
 ) -> FitStats:
     """Coverage of mesh surface points by ``caps`` and protrusion of ``caps`` out of the mesh.
 
@@ -351,7 +355,7 @@ def fit_statistics(
     b = np.array([c.b for c in caps])
     r = np.array([c.radius for c in caps])
     cov = capsules_signed_distance_np(mesh_points, a, b, r).min(axis=1) <= 2e-3
-    surf, _, _ = union_surface_points(a, b, r, 600, rng)
+    surf, _, _ = union_surface_points(a, b, r, samples_per_capsule, rng)
     out = np.clip(sdf.exact(surf), 0, None) * 1e3
     return FitStats(
         float(cov.mean()),

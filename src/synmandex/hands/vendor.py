@@ -180,24 +180,24 @@ def compare_to_vendor(
     per_link_fk = dict(zip(shared, err.max(0).values.tolist(), strict=True))
 
     b64 = model._buffers64
-    rng = np.random.default_rng(seed)
     links: dict[str, LinkComparison] = {}
     covered, total, prot_all = 0, 0, []
-    for body in model.collision_links:
+    for k_body, body in enumerate(model.collision_links):
         if body not in meshes:
             continue
+        rng = np.random.default_rng([seed, k_body])  # a link's figures do not depend on the others
         v, f = meshes[body]
         sel = (b64.cap_link == model.link_names.index(body)).nonzero().flatten().numpy()
         caps = [CapsuleSpec(body, _vec(b64.cap_a[k]), _vec(b64.cap_b[k]), float(b64.cap_r[k])) for k in sel]
         pts = mesh_surface_samples(v, f, 2000, rng)
         sdf = build_mesh_sdf(v, f, spacing=0.01)  # coarse grid; fit_statistics uses exact distances
-        st = fit_statistics(pts, sdf, caps, rng)
+        st = fit_statistics(pts, sdf, caps, rng, samples_per_capsule=2000)
         covered += round(st.coverage_frac_within_2mm * len(pts))
         total += len(pts)
         a = np.array([c.a for c in caps])
         b = np.array([c.b for c in caps])
         r = np.array([c.radius for c in caps])
-        surf, _, _ = union_surface_points(a, b, r, 600, np.random.default_rng(seed + 1))
+        surf, _, _ = union_surface_points(a, b, r, 600, np.random.default_rng([seed + 1, k_body]))
         prot_all.append(np.clip(sdf.exact(surf), 0, None) * 1e3)
         links[body] = LinkComparison(
             per_link_fk.get(body), st.coverage_frac_within_2mm, st.protrusion_p95_mm, st.protrusion_max_mm

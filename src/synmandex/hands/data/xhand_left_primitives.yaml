@@ -1,32 +1,71 @@
-generated_by: synmandex hands fit-primitives xhand_left.urdf
+generated_by: 'synmandex hands fit-primitives xhand_left.urdf (links refitted: left_hand_link)'
 source: xhand_left.urdf
 units: metres, link frames
-fit_config: {min_capsules: 1, max_capsules: 6, surface_samples: 3000, iterations: 300, learning_rate: 0.001, coverage_margin_mm: 0.8,
-  protrusion_margin_mm: 1.2, protrusion_weight: 3.0, grid_spacing_mm: 1.5, target_coverage: 0.965, target_protrusion_p95_mm: 2.6,
-  seed: 0}
 links:
   left_hand_link:
-    stats: {coverage_frac_within_2mm: 0.902, protrusion_p95_mm: 4.836, protrusion_max_mm: 19.1605, num_primitives: 6.0}
+    fit_config: {min_capsules: 1, max_capsules: 22, surface_samples: 3000, iterations: 300, learning_rate: 0.001,
+      coverage_margin_mm: 0.8, protrusion_margin_mm: 1.6, protrusion_weight: 1.5, grid_spacing_mm: 1.5, target_coverage: 0.96,
+      target_protrusion_p95_mm: 2.8, seed: 0}
+    stats: {coverage_frac_within_2mm: 0.973, protrusion_p95_mm: 2.6483, protrusion_max_mm: 9.2706, num_primitives: 18.0}
     capsules:
-    - a: [-0.002155, -0.001534, -0.022305]
-      b: [0.000204, -0.000285, -0.018627]
-      radius: 0.02563
-    - a: [-0.007726, -0.001348, -0.091639]
-      b: [0.022038, -0.004663, -0.073177]
-      radius: 0.021251
-    - a: [0.000553, 0.01337, -0.079717]
-      b: [-0.011027, 0.015226, -0.032673]
-      radius: 0.008937
-    - a: [-0.032577, -0.002569, -0.092009]
-      b: [-0.034016, 0.003172, -0.084759]
-      radius: 0.015741
-    - a: [-0.030016, -0.002047, -0.077975]
-      b: [-0.022479, -0.002983, -0.040957]
-      radius: 0.02264
-    - a: [0.016756, -0.002352, -0.041076]
-      b: [0.022928, -0.001617, -0.077994]
-      radius: 0.023816
+    - a: [0.007483, 0.005274, -0.039967]
+      b: [0.016964, -0.004117, -0.028435]
+      radius: 0.018629
+    - a: [-0.024496, -0.003765, -0.042505]
+      b: [-0.029933, -0.000888, -0.081715]
+      radius: 0.023076
+    - a: [0.016511, -0.001938, -0.040635]
+      b: [0.024021, -0.003012, -0.074344]
+      radius: 0.023942
+    - a: [0.003434, -0.006951, -0.109657]
+      b: [-0.024986, -0.00335, -0.104197]
+      radius: 0.008456
+    - a: [0.037837, 0.008346, -0.099503]
+      b: [0.039353, -0.016627, -0.093771]
+      radius: 0.003188
+    - a: [-0.016263, 0.012274, -0.023585]
+      b: [-0.010425, -0.007459, -0.028012]
+      radius: 0.002521
+    - a: [0.012018, 0.017734, -0.003039]
+      b: [0.0281, 0.013373, -0.099112]
+      radius: 0.005401
+    - a: [0.00143, -5.0e-05, -0.086712]
+      b: [-0.005186, 0.002295, -0.031941]
+      radius: 0.023652
+    - a: [-0.038447, -0.004245, -0.106563]
+      b: [-0.013771, -0.010767, -0.104746]
+      radius: 0.005978
+    - a: [0.007145, -0.012978, -0.025993]
+      b: [-0.025739, -0.013278, -0.026307]
+      radius: 0.009616
+    - a: [0.002809, -0.017972, -0.025841]
+      b: [-0.00339, -0.022344, -0.002421]
+      radius: 0.003965
+    - a: [-0.017094, 0.015515, -0.002]
+      b: [0.003516, 0.022904, -0.005713]
+      radius: 0.00402
+    - a: [-0.021336, -0.007265, -0.005251]
+      b: [-0.011457, -0.019329, -0.003248]
+      radius: 0.004275
+    - a: [0.019804, -0.012148, -0.003753]
+      b: [0.021135, 0.009772, -0.004144]
+      radius: 0.003896
+    - a: [0.010562, -0.019346, -0.00314]
+      b: [-0.001457, -0.016232, -0.049178]
+      radius: 0.005005
+    - a: [-0.006296, -0.015941, -0.019729]
+      b: [-0.010417, -0.003406, -0.026105]
+      radius: 0.001306
+    - a: [-0.011429, -0.018371, -0.009838]
+      b: [-0.027952, 0.013179, -0.028946]
+      radius: 0.004407
+    - a: [-0.022706, 0.000594, -0.002421]
+      b: [-0.015574, 0.015352, -0.012034]
+      radius: 0.004071
   left_hand_thumb_bend_link:
+    fit_config: &id001 {min_capsules: 1, max_capsules: 6, surface_samples: 3000, iterations: 300, learning_rate: 0.001,
+      coverage_margin_mm: 0.8, protrusion_margin_mm: 1.2, protrusion_weight: 3.0, grid_spacing_mm: 1.5, target_coverage: 0.965,
+      target_protrusion_p95_mm: 2.6, seed: 0}
     stats: {coverage_frac_within_2mm: 0.9847, protrusion_p95_mm: 2.0023, protrusion_max_mm: 5.7097, num_primitives: 6.0}
     capsules:
     - a: [0.03255, -0.005723, 0.007239]
@@ -48,24 +87,25 @@ links:
       b: [0.027342, 0.004944, -0.008689]
       radius: 0.002467
   left_hand_thumb_rota_link1:
-    stats: {coverage_frac_within_2mm: 0.959, protrusion_p95_mm: 2.7452, protrusion_max_mm: 7.4596, num_primitives: 5.0}
+    fit_config: {min_capsules: 1, max_capsules: 16, surface_samples: 3000, iterations: 300, learning_rate: 0.001,
+      coverage_margin_mm: 0.8, protrusion_margin_mm: 1.6, protrusion_weight: 1.5, grid_spacing_mm: 1.5, target_coverage: 0.96,
+      target_protrusion_p95_mm: 2.8, seed: 0}
+    stats: {coverage_frac_within_2mm: 0.9817, protrusion_p95_mm: 2.7401, protrusion_max_mm: 7.3107, num_primitives: 4.0}
     capsules:
-    - a: [0.0577, -0.007894, -0.000672]
-      b: [0.041652, -0.012739, 0.008842]
-      radius: 0.007934
-    - a: [0.027034, 0.004934, 0.004174]
-      b: [0.015588, -0.004533, 0.002287]
-      radius: 0.015587
-    - a: [0.027722, 0.011922, -0.003092]
-      b: [-0.000359, 0.008606, 0.001045]
-      radius: 0.008815
-    - a: [0.016882, -0.010159, -0.003903]
-      b: [0.042106, -0.01133, -0.003528]
-      radius: 0.008895
-    - a: [0.036534, 0.004029, 0.002684]
-      b: [0.030573, -0.003024, 0.003552]
-      radius: 0.01692
+    - a: [0.036587, 0.00492, 0.002598]
+      b: [0.016742, 0.004899, 0.002304]
+      radius: 0.016218
+    - a: [0.058444, -0.008765, -0.001807]
+      b: [0.045787, -0.006769, 0.011031]
+      radius: 0.007816
+    - a: [0.032876, 0.010341, 0.008193]
+      b: [-0.001425, 0.008548, -1.7e-05]
+      radius: 0.008631
+    - a: [0.041126, -0.008182, 0.001655]
+      b: [0.014954, -0.006246, 0.002464]
+      radius: 0.014531
   left_hand_thumb_rota_link2:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.9647, protrusion_p95_mm: 1.7318, protrusion_max_mm: 5.9084, num_primitives: 5.0}
     capsules:
     - a: [0.039765, -0.001471, 0.002608]
@@ -84,6 +124,7 @@ links:
       b: [0.022269, 0.003498, 0.00057]
       radius: 0.012589
   left_hand_index_bend_link:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.971, protrusion_p95_mm: 2.4634, protrusion_max_mm: 6.3534, num_primitives: 6.0}
     capsules:
     - a: [-0.002953, -0.004466, -0.005305]
@@ -105,6 +146,7 @@ links:
       b: [-0.000709, 0.004309, 0.004673]
       radius: 0.009825
   left_hand_index_rota_link1:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.9873, protrusion_p95_mm: 2.107, protrusion_max_mm: 5.9515, num_primitives: 4.0}
     capsules:
     - a: [0.000485, 0.0003, -0.001239]
@@ -120,6 +162,7 @@ links:
       b: [-0.000579, -0.003788, -0.021714]
       radius: 0.009197
   left_hand_index_rota_link2:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.9653, protrusion_p95_mm: 2.5493, protrusion_max_mm: 5.7084, num_primitives: 4.0}
     capsules:
     - a: [-0.000103, 0.00177, -0.033661]
@@ -135,6 +178,7 @@ links:
       b: [0.001925, 0.000183, -0.001108]
       radius: 0.00937
   left_hand_mid_link1:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.9873, protrusion_p95_mm: 2.107, protrusion_max_mm: 5.9515, num_primitives: 4.0}
     capsules:
     - a: [0.000485, 0.0003, -0.001239]
@@ -150,6 +194,7 @@ links:
       b: [-0.000579, -0.003788, -0.021714]
       radius: 0.009197
   left_hand_mid_link2:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.9653, protrusion_p95_mm: 2.5493, protrusion_max_mm: 5.7084, num_primitives: 4.0}
     capsules:
     - a: [-0.000103, 0.00177, -0.033661]
@@ -165,6 +210,7 @@ links:
       b: [0.001925, 0.000183, -0.001108]
       radius: 0.00937
   left_hand_ring_link1:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.9873, protrusion_p95_mm: 2.107, protrusion_max_mm: 5.9515, num_primitives: 4.0}
     capsules:
     - a: [0.000485, 0.0003, -0.001239]
@@ -180,6 +226,7 @@ links:
       b: [-0.000579, -0.003788, -0.021714]
       radius: 0.009197
   left_hand_ring_link2:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.9653, protrusion_p95_mm: 2.5493, protrusion_max_mm: 5.7084, num_primitives: 4.0}
     capsules:
     - a: [-0.000103, 0.00177, -0.033661]
@@ -195,6 +242,7 @@ links:
       b: [0.001925, 0.000183, -0.001108]
       radius: 0.00937
   left_hand_pinky_link1:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.9873, protrusion_p95_mm: 2.107, protrusion_max_mm: 5.9515, num_primitives: 4.0}
     capsules:
     - a: [0.000485, 0.0003, -0.001239]
@@ -210,6 +258,7 @@ links:
       b: [-0.000579, -0.003788, -0.021714]
       radius: 0.009197
   left_hand_pinky_link2:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.9653, protrusion_p95_mm: 2.5493, protrusion_max_mm: 5.7084, num_primitives: 4.0}
     capsules:
     - a: [-0.000103, 0.00177, -0.033661]

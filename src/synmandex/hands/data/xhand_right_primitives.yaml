@@ -1,32 +1,66 @@
-generated_by: synmandex hands fit-primitives xhand_right.urdf
+generated_by: 'synmandex hands fit-primitives xhand_right.urdf (links refitted: right_hand_index_rota_link2, right_hand_mid_link2,
+  right_hand_ring_link2, right_hand_pinky_link2)'
 source: xhand_right.urdf
 units: metres, link frames
-fit_config: {min_capsules: 1, max_capsules: 6, surface_samples: 3000, iterations: 300, learning_rate: 0.001, coverage_margin_mm: 0.8,
-  protrusion_margin_mm: 1.2, protrusion_weight: 3.0, grid_spacing_mm: 1.5, target_coverage: 0.965, target_protrusion_p95_mm: 2.6,
-  seed: 0}
 links:
   right_hand_link:
-    stats: {coverage_frac_within_2mm: 0.877, protrusion_p95_mm: 4.8181, protrusion_max_mm: 18.6708, num_primitives: 6.0}
+    fit_config: {min_capsules: 1, max_capsules: 16, surface_samples: 3000, iterations: 300, learning_rate: 0.001,
+      coverage_margin_mm: 0.8, protrusion_margin_mm: 1.6, protrusion_weight: 1.5, grid_spacing_mm: 1.5, target_coverage: 0.96,
+      target_protrusion_p95_mm: 2.8, seed: 0}
+    stats: {coverage_frac_within_2mm: 0.965, protrusion_p95_mm: 2.853, protrusion_max_mm: 16.072, num_primitives: 16.0}
     capsules:
-    - a: [0.000363, -0.001133, -0.094098]
-      b: [-0.002288, 0.006254, -0.085324]
-      radius: 0.018321
-    - a: [0.00146, 0.0013, -0.019573]
-      b: [0.00251, -0.001718, -0.02227]
-      radius: 0.025443
-    - a: [-0.018457, -0.011275, -0.0241]
-      b: [-0.016382, 0.013026, -0.019823]
-      radius: 0.007183
-    - a: [-0.030777, 0.001588, -0.075698]
-      b: [-0.02469, 0.001552, -0.086714]
-      radius: 0.022409
-    - a: [0.014901, 0.001311, -0.037052]
-      b: [0.02126, 0.00193, -0.080323]
-      radius: 0.02419
-    - a: [-0.008112, 0.000604, -0.056438]
-      b: [-0.025445, 0.002851, -0.045347]
-      radius: 0.023688
+    - a: [-0.023436, 0.003339, -0.040957]
+      b: [-0.029375, 0.001763, -0.077659]
+      radius: 0.02323
+    - a: [0.023336, 0.002481, -0.075087]
+      b: [-0.008098, -0.000149, -0.052553]
+      radius: 0.024263
+    - a: [0.002267, -0.003026, -0.085518]
+      b: [-0.030064, 0.003278, -0.09062]
+      radius: 0.019715
+    - a: [-0.004325, -0.000994, -0.021258]
+      b: [0.020441, 0.002354, -0.048083]
+      radius: 0.024946
+    - a: [0.021409, 0.010223, -0.002903]
+      b: [0.018787, -0.01406, -0.004244]
+      radius: 0.00351
+    - a: [-0.017525, 0.00671, -0.107077]
+      b: [0.023884, -0.012626, -0.093515]
+      radius: 0.007819
+    - a: [-0.01578, 0.004029, -0.099189]
+      b: [0.007501, -0.003765, -0.092678]
+      radius: 0.001853
+    - a: [0.005282, 0.006916, -0.109226]
+      b: [-0.006625, 0.016346, -0.074902]
+      radius: 0.008533
+    - a: [-0.007523, -0.021454, -0.002219]
+      b: [0.009708, -0.020535, -0.004799]
+      radius: 0.003954
+    - a: [-0.021594, 0.008594, -0.025924]
+      b: [0.015924, -0.013556, -0.027124]
+      radius: 0.001162
+    - a: [0.028808, 0.007927, -0.024551]
+      b: [0.005702, 0.020784, -0.003187]
+      radius: 0.005237
+    - a: [-0.015849, 0.010467, -0.00822]
+      b: [-0.005552, 0.009833, -0.010146]
+      radius: 0.002384
+    - a: [-0.019761, 0.011157, -0.00286]
+      b: [-0.00376, 0.0224, -0.002708]
+      radius: 0.004023
+    - a: [0.039951, 0.015143, -0.09507]
+      b: [0.035859, -0.011831, -0.099339]
+      radius: 0.002652
+    - a: [-0.025288, 0.017929, -0.023591]
+      b: [-0.015847, -0.013873, -0.003004]
+      radius: 0.004586
+    - a: [-0.022993, 0.000386, -0.001451]
+      b: [-0.014885, 0.017609, -0.002287]
+      radius: 0.002749
   right_hand_thumb_bend_link:
+    fit_config: &id001 {min_capsules: 1, max_capsules: 6, surface_samples: 3000, iterations: 300, learning_rate: 0.001,
+      coverage_margin_mm: 0.8, protrusion_margin_mm: 1.2, protrusion_weight: 3.0, grid_spacing_mm: 1.5, target_coverage: 0.965,
+      target_protrusion_p95_mm: 2.6, seed: 0}
     stats: {coverage_frac_within_2mm: 0.967, protrusion_p95_mm: 2.2808, protrusion_max_mm: 5.7168, num_primitives: 6.0}
     capsules:
     - a: [0.026261, 0.005135, 0.008025]
@@ -48,27 +82,25 @@ links:
       b: [0.025968, -0.005214, -0.00832]
       radius: 0.002538
   right_hand_thumb_rota_link1:
-    stats: {coverage_frac_within_2mm: 0.9487, protrusion_p95_mm: 2.3371, protrusion_max_mm: 6.1378, num_primitives: 6.0}
+    fit_config: {min_capsules: 1, max_capsules: 16, surface_samples: 3000, iterations: 300, learning_rate: 0.001,
+      coverage_margin_mm: 0.8, protrusion_margin_mm: 1.6, protrusion_weight: 1.5, grid_spacing_mm: 1.5, target_coverage: 0.96,
+      target_protrusion_p95_mm: 2.8, seed: 0}
+    stats: {coverage_frac_within_2mm: 0.989, protrusion_p95_mm: 2.7616, protrusion_max_mm: 6.8179, num_primitives: 4.0}
     capsules:
-    - a: [0.00802, -0.008362, 0.005174]
-      b: [-0.002379, -0.008463, -0.001402]
-      radius: 0.008082
-    - a: [0.040293, -0.011572, -0.005744]
-      b: [0.040298, -0.012066, 0.009293]
-      radius: 0.007888
-    - a: [0.021324, -0.006631, 0.000175]
-      b: [0.02464, -0.002292, 0.006304]
-      radius: 0.014848
-    - a: [0.058111, 0.008376, -0.002114]
-      b: [0.046753, 0.008297, 0.008707]
-      radius: 0.007566
-    - a: [0.038026, 0.004347, 0.003404]
-      b: [0.023608, 0.002616, 0.002225]
-      radius: 0.016915
-    - a: [0.011032, 0.010905, 0.004137]
-      b: [0.021004, 0.011197, -0.004891]
-      radius: 0.008817
+    - a: [0.016534, 0.004996, 0.002004]
+      b: [0.039142, 0.004081, 0.002755]
+      radius: 0.016494
+    - a: [0.012002, -0.009712, -0.003276]
+      b: [0.05619, 0.008366, 0.00022]
+      radius: 0.00906
+    - a: [-0.000309, -0.008587, 0.001052]
+      b: [0.041222, -0.009033, 0.010095]
+      radius: 0.009298
+    - a: [0.038936, -0.01052, -0.003058]
+      b: [0.020163, -0.010071, -0.003389]
+      radius: 0.010185
   right_hand_thumb_rota_link2:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.976, protrusion_p95_mm: 2.5637, protrusion_max_mm: 6.4672, num_primitives: 5.0}
     capsules:
     - a: [0.039846, 0.000325, 0.002461]
@@ -87,6 +119,7 @@ links:
       b: [0.02046, -0.003388, 0.00073]
       radius: 0.012333
   right_hand_index_bend_link:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.9757, protrusion_p95_mm: 2.5875, protrusion_max_mm: 6.5995, num_primitives: 6.0}
     capsules:
     - a: [0.005997, 0.000314, 0.020872]
@@ -108,6 +141,7 @@ links:
       b: [0.000126, -0.006601, -0.003295]
       radius: 0.009719
   right_hand_index_rota_link1:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.979, protrusion_p95_mm: 2.071, protrusion_max_mm: 5.8083, num_primitives: 4.0}
     capsules:
     - a: [0.001334, -0.000519, -0.001204]
@@ -123,24 +157,31 @@ links:
       b: [-4.1e-05, 0.003504, -0.02149]
       radius: 0.009403
   right_hand_index_rota_link2:
-    stats: {coverage_frac_within_2mm: 0.9617, protrusion_p95_mm: 1.8785, protrusion_max_mm: 5.3823, num_primitives: 5.0}
+    fit_config: {min_capsules: 1, max_capsules: 10, surface_samples: 3000, iterations: 300, learning_rate: 0.001,
+      coverage_margin_mm: 0.8, protrusion_margin_mm: 1.6, protrusion_weight: 1.5, grid_spacing_mm: 1.5, target_coverage: 0.965,
+      target_protrusion_p95_mm: 2.5, seed: 0}
+    stats: {coverage_frac_within_2mm: 0.997, protrusion_p95_mm: 2.3331, protrusion_max_mm: 6.1717, num_primitives: 6.0}
     capsules:
-    - a: [0.000417, 0.001538, -0.021685]
-      b: [-0.000299, -0.000665, -0.018955]
-      radius: 0.010057
-    - a: [0.005946, -0.009325, -0.022934]
-      b: [0.007567, -0.003333, 0.006231]
-      radius: 0.00204
-    - a: [0.007314, 0.001458, -0.020304]
-      b: [0.007401, 0.003719, 0.005569]
-      radius: 0.002259
-    - a: [-0.007143, 0.001068, 0.005058]
-      b: [-0.005401, -0.006861, -0.030278]
-      radius: 0.003861
-    - a: [0.000242, -0.002166, -0.031614]
-      b: [-6.2e-05, 3.6e-05, -0.03398]
-      radius: 0.008999
+    - a: [0.008114, 0.001701, -0.013802]
+      b: [-0.000234, 6.5e-05, -0.009106]
+      radius: 0.00031
+    - a: [-0.000151, -0.002472, -0.032496]
+      b: [0.000207, -0.000466, -0.001838]
+      radius: 0.009763
+    - a: [5.7e-05, 0.003016, -0.018895]
+      b: [0.000335, 0.000307, -0.032333]
+      radius: 0.009121
+    - a: [-0.007675, 0.002131, 0.005337]
+      b: [0.006349, 0.004756, 0.001246]
+      radius: 0.002573
+    - a: [-0.005948, 8.0e-05, -0.00038]
+      b: [0.007995, -0.005203, 0.003882]
+      radius: 0.00166
+    - a: [0.007758, 0.005382, 0.003895]
+      b: [0.006922, -0.003417, 0.006732]
+      radius: 0.001953
   right_hand_mid_link1:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.986, protrusion_p95_mm: 1.8775, protrusion_max_mm: 5.9169, num_primitives: 4.0}
     capsules:
     - a: [0.000431, -0.000559, -0.001634]
@@ -156,24 +197,31 @@ links:
       b: [-2.5e-05, 0.003511, -0.021511]
       radius: 0.009396
   right_hand_mid_link2:
-    stats: {coverage_frac_within_2mm: 0.9627, protrusion_p95_mm: 1.9271, protrusion_max_mm: 5.4853, num_primitives: 5.0}
+    fit_config: {min_capsules: 1, max_capsules: 10, surface_samples: 3000, iterations: 300, learning_rate: 0.001,
+      coverage_margin_mm: 0.8, protrusion_margin_mm: 1.6, protrusion_weight: 1.5, grid_spacing_mm: 1.5, target_coverage: 0.965,
+      target_protrusion_p95_mm: 2.5, seed: 0}
+    stats: {coverage_frac_within_2mm: 0.997, protrusion_p95_mm: 2.3331, protrusion_max_mm: 6.1717, num_primitives: 6.0}
     capsules:
-    - a: [0.000447, 0.001239, -0.021706]
-      b: [-0.000363, -0.000664, -0.018831]
-      radius: 0.010146
-    - a: [0.00594, -0.009305, -0.02292]
-      b: [0.007565, -0.003337, 0.006201]
-      radius: 0.002052
-    - a: [0.007314, 0.001466, -0.020303]
-      b: [0.007402, 0.003708, 0.005572]
-      radius: 0.002261
-    - a: [-0.007173, 0.001046, 0.00504]
-      b: [-0.005344, -0.006904, -0.0302]
-      radius: 0.003854
-    - a: [0.000234, -0.002101, -0.03157]
-      b: [-8.4e-05, 6.2e-05, -0.033885]
-      radius: 0.009043
+    - a: [0.008114, 0.001701, -0.013802]
+      b: [-0.000234, 6.5e-05, -0.009106]
+      radius: 0.00031
+    - a: [-0.000151, -0.002472, -0.032496]
+      b: [0.000207, -0.000466, -0.001838]
+      radius: 0.009763
+    - a: [5.7e-05, 0.003016, -0.018895]
+      b: [0.000335, 0.000307, -0.032333]
+      radius: 0.009121
+    - a: [-0.007675, 0.002131, 0.005337]
+      b: [0.006349, 0.004756, 0.001246]
+      radius: 0.002573
+    - a: [-0.005948, 8.0e-05, -0.00038]
+      b: [0.007995, -0.005203, 0.003882]
+      radius: 0.00166
+    - a: [0.007758, 0.005382, 0.003895]
+      b: [0.006922, -0.003417, 0.006732]
+      radius: 0.001953
   right_hand_ring_link1:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.986, protrusion_p95_mm: 1.8775, protrusion_max_mm: 5.9169, num_primitives: 4.0}
     capsules:
     - a: [0.000431, -0.000559, -0.001634]
@@ -189,21 +237,31 @@ links:
       b: [-2.5e-05, 0.003511, -0.021511]
       radius: 0.009396
   right_hand_ring_link2:
-    stats: {coverage_frac_within_2mm: 0.9797, protrusion_p95_mm: 3.2416, protrusion_max_mm: 6.0752, num_primitives: 4.0}
+    fit_config: {min_capsules: 1, max_capsules: 10, surface_samples: 3000, iterations: 300, learning_rate: 0.001,
+      coverage_margin_mm: 0.8, protrusion_margin_mm: 1.6, protrusion_weight: 1.5, grid_spacing_mm: 1.5, target_coverage: 0.965,
+      target_protrusion_p95_mm: 2.5, seed: 0}
+    stats: {coverage_frac_within_2mm: 0.997, protrusion_p95_mm: 2.3331, protrusion_max_mm: 6.1717, num_primitives: 6.0}
     capsules:
-    - a: [-0.000386, -0.000481, -0.020252]
-      b: [0.000195, 0.002298, -0.022525]
-      radius: 0.009796
-    - a: [-0.001086, -0.000529, -0.00098]
-      b: [0.002038, -0.002958, -0.02365]
-      radius: 0.009319
-    - a: [2.3e-05, 0.000711, -0.031714]
-      b: [-0.000184, -0.002161, -0.032778]
-      radius: 0.009064
-    - a: [0.005009, -0.011009, -0.013895]
-      b: [-0.005945, -0.010841, -0.0229]
-      radius: 4.6e-05
+    - a: [0.008114, 0.001701, -0.013802]
+      b: [-0.000234, 6.5e-05, -0.009106]
+      radius: 0.00031
+    - a: [-0.000151, -0.002472, -0.032496]
+      b: [0.000207, -0.000466, -0.001838]
+      radius: 0.009763
+    - a: [5.7e-05, 0.003016, -0.018895]
+      b: [0.000335, 0.000307, -0.032333]
+      radius: 0.009121
+    - a: [-0.007675, 0.002131, 0.005337]
+      b: [0.006349, 0.004756, 0.001246]
+      radius: 0.002573
+    - a: [-0.005948, 8.0e-05, -0.00038]
+      b: [0.007995, -0.005203, 0.003882]
+      radius: 0.00166
+    - a: [0.007758, 0.005382, 0.003895]
+      b: [0.006922, -0.003417, 0.006732]
+      radius: 0.001953
   right_hand_pinky_link1:
+    fit_config: *id001
     stats: {coverage_frac_within_2mm: 0.986, protrusion_p95_mm: 1.8775, protrusion_max_mm: 5.9169, num_primitives: 4.0}
     capsules:
     - a: [0.000431, -0.000559, -0.001634]
@@ -219,20 +277,26 @@ links:
       b: [-2.5e-05, 0.003511, -0.021511]
       radius: 0.009396
   right_hand_pinky_link2:
-    stats: {coverage_frac_within_2mm: 0.9627, protrusion_p95_mm: 1.9222, protrusion_max_mm: 5.4452, num_primitives: 5.0}
+    fit_config: {min_capsules: 1, max_capsules: 10, surface_samples: 3000, iterations: 300, learning_rate: 0.001,
+      coverage_margin_mm: 0.8, protrusion_margin_mm: 1.6, protrusion_weight: 1.5, grid_spacing_mm: 1.5, target_coverage: 0.965,
+      target_protrusion_p95_mm: 2.5, seed: 0}
+    stats: {coverage_frac_within_2mm: 0.997, protrusion_p95_mm: 2.3331, protrusion_max_mm: 6.1717, num_primitives: 6.0}
     capsules:
-    - a: [0.000551, 0.001424, -0.021728]
-      b: [-0.000368, -0.000756, -0.018994]
-      radius: 0.010122
-    - a: [0.005949, -0.009302, -0.022952]
-      b: [0.007562, -0.003327, 0.006184]
-      radius: 0.002053
-    - a: [0.007314, 0.001473, -0.020304]
-      b: [0.007402, 0.003709, 0.005572]
-      radius: 0.002261
-    - a: [-0.007149, 0.001, 0.005043]
-      b: [-0.005365, -0.006863, -0.030233]
-      radius: 0.003861
-    - a: [0.000236, -0.002184, -0.031635]
-      b: [-8.1e-05, 3.4e-05, -0.033973]
-      radius: 0.009003
+    - a: [0.008114, 0.001701, -0.013802]
+      b: [-0.000234, 6.5e-05, -0.009106]
+      radius: 0.00031
+    - a: [-0.000151, -0.002472, -0.032496]
+      b: [0.000207, -0.000466, -0.001838]
+      radius: 0.009763
+    - a: [5.7e-05, 0.003016, -0.018895]
+      b: [0.000335, 0.000307, -0.032333]
+      radius: 0.009121
+    - a: [-0.007675, 0.002131, 0.005337]
+      b: [0.006349, 0.004756, 0.001246]
+      radius: 0.002573
+    - a: [-0.005948, 8.0e-05, -0.00038]
+      b: [0.007995, -0.005203, 0.003882]
+      radius: 0.00166
+    - a: [0.007758, 0.005382, 0.003895]
+      b: [0.006922, -0.003417, 0.006732]
+      radius: 0.001953
