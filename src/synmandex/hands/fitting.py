@@ -5,11 +5,14 @@ The fit is a small optimisation per link (in the link's frame, metres):
 1. sample ``P`` area-uniform points on the mesh surface and tabulate the mesh's signed
    distance (libigl, fast winding number sign, so open meshes work) on a regular grid;
 2. start ``K`` capsules from k-means clusters of the surface points, each along its
-   cluster's principal axis with the cluster's median distance to that axis as radius;
-3. minimise with Adam ``coverage + w * protrusion``: coverage penalises surface points
-   farther than ``coverage_margin_mm`` outside the union of capsules, protrusion penalises
-   capsule surface points (fixed capsule-local samples) that lie more than
-   ``protrusion_margin_mm`` outside the mesh (trilinear interpolation of the grid);
+   cluster's principal axis with the cluster's median distance to that axis as radius
+   (for ``K <= 4``), and, from ``K = 2`` on, from the best ``K - 1`` fit grown by one
+   capsule over the worst-covered patch (:func:`_add_capsule`);
+3. minimise with Adam (float32, cosine-decayed step) ``coverage + w * protrusion``:
+   coverage penalises surface points farther than ``coverage_margin_mm`` outside the union
+   of capsules, protrusion penalises capsule surface points (fixed capsule-local samples)
+   that lie more than ``protrusion_margin_mm`` outside the mesh (trilinear interpolation
+   of the grid), counting only samples on the union's outer surface;
 4. try ``K = min_capsules, ...`` and keep the first fit meeting both targets, else the one
    that misses them least.
 
