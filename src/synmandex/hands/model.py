@@ -13,9 +13,11 @@ evaluates the kinematics as given (for optimisers that penalise limits themselve
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import math
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal, NamedTuple
 
@@ -38,6 +40,9 @@ from synmandex.hands.kinematics import (
 )
 from synmandex.hands.spec import HandSpec, load_hand_spec
 
+#: Bump when the pair search of ``HandModel`` changes meaning (invalidates the disk cache).
+PAIR_CACHE_VERSION = "pairs-2"
+
 if TYPE_CHECKING:
     from synmandex.hands.vendor_meshes import MeshPenetration, VendorMeshes
 
@@ -56,7 +61,9 @@ class HandConfig(Config):
     Self-collision checks keep only capsule pairs that come within ``pair_margin`` (m) of
     each other in at least one of ``pair_samples`` random in-limit configurations (plus the
     open pose), each pair's closest sample then refined by projected gradient descent on its
-    own distance; ``pair_samples = 0`` keeps every pair of non-adjacent links.
+    own distance (only pairs between one and three margins apart at their closest sample: the
+    rest are decided by the samples); ``pair_samples = 0`` keeps every pair of non-adjacent
+    links.
     ``compile = True`` runs the self-collision query and the FK through ``torch.compile``
     (opt-in: needs a C++ compiler, compiles on first use, minutes on a small machine; same
     values as the eager path up to float rounding): without autograd the whole query (capsule
@@ -327,7 +334,7 @@ class HandModel:
                 for y in np.nonzero(cap_link == j)[0]
             ]
         )
-        near = self._pairs_that_come_close(kin, cap_link, a, b, r, cand_i, cand_j)
+        near = self._cached_pairs_that_come_close(kin, cap_link, a, b, r, cand_i, cand_j)
         pi: list[int] = []
         pj: list[int] = []
         gather: list[list[int]] = []
@@ -376,6 +383,51 @@ class HandModel:
             self.upper.clone(),
         )
 
+    def _cached_pairs_that_come_close(
+        self,
+        kin: KinematicBuffers,
+        cap_link: np.ndarray,
+        a: np.ndarray,
+        b: np.ndarray,
+        r: np.ndarray,
+        ci: np.ndarray,
+        cj: np.ndarray,
+    ) -> np.ndarray:
+        """:meth:`_pairs_that_come_close`, kept on disk under ``$SYNMANDEX_CACHE/hands`` (else
+        ``~/.cache/synmandex/hands``) keyed by every input, so a hand is searched once per
+        machine, not at every build. An unwritable cache only costs the search."""
+        import hashlib
+
+        from synmandex._io import atomic_write
+
+        h = hashlib.sha256(f"{PAIR_CACHE_VERSION}:{self.config.seed}:{self.config.pair_samples}".encode())
+        h.update(f":{self.config.pair_margin!r}".encode())
+        items: list[object] = [cap_link, a, b, r, ci, cj, self.lower, self.upper, self.q_open, *kin]
+        while items:
+            arr = items.pop(0)
+            if isinstance(arr, list | tuple):
+                items[:0] = list(arr)
+                continue
+            x = arr.detach().cpu().numpy() if isinstance(arr, torch.Tensor) else np.asarray(arr)
+            h.update(str(x.dtype).encode() + str(x.shape).encode())
+            h.update(np.ascontiguousarray(x).tobytes())
+        env = os.environ.get("SYNMANDEX_CACHE")
+        path = (
+            (Path(env) if env else Path.home() / ".cache" / "synmandex")
+            / "hands"
+            / f"{h.hexdigest()[:32]}.npy"
+        )
+        try:
+            mask = np.load(path)
+            if mask.shape == (len(ci),) and mask.dtype == bool:
+                return np.asarray(mask)
+        except (OSError, ValueError):
+            pass
+        mask = self._pairs_that_come_close(kin, cap_link, a, b, r, ci, cj)
+        with contextlib.suppress(OSError):
+            atomic_write(path, lambda p: np.save(p, mask))
+        return mask
+
     def _pairs_that_come_close(
         self,
         kin: KinematicBuffers,
@@ -405,7 +457,13 @@ class HandModel:
             closer = d_min < best
             best = torch.where(closer, d_min, best)
             q_best[closer] = chunk[arg[closer]]
-        best = torch.minimum(best, self._refine_pair_distance(kin, link, a, b, r, ti, tj, q_best))
+        # Refine only the undecided pairs: kept ones are kept anyway, and a pair more than three
+        # margins apart at its closest sample does not close that gap by local descent.
+        m = self.config.pair_margin
+        todo = torch.nonzero((best >= m) & (best < 3 * m)).flatten()
+        if len(todo):
+            refined = self._refine_pair_distance(kin, link, a, b, r, ti[todo], tj[todo], q_best[todo])
+            best[todo] = torch.minimum(best[todo], refined)
         mask: np.ndarray = (best < self.config.pair_margin).numpy()
         return mask
 
