@@ -88,6 +88,10 @@ class OptimizerConfig(Config):
     lr_rotation: float = 2e-2
     lr_joints: float = 3e-2
     final_lr_frac: float = 0.1
+    noise_translation_m: float = 0.0
+    noise_rotation: float = 0.0
+    noise_joints: float = 0.0
+    noise_until_frac: float = 0.5
 
     def __post_init__(self) -> None:
         if self.iterations < 0:
@@ -112,12 +116,19 @@ class InitConfig(Config):
     joint_jitter: float = 0.3
     min_active_fingers: int = 2
     max_active_fingers: int = 4
+    lateral_offset_max: float = 0.0
+    local_support_radius_m: float = 0.05
+    pinch_frac: float = 0.0
+    pinch_support_radius_m: float = 0.015
+    pinch_depth_max_m: float = 0.02
 
     def __post_init__(self) -> None:
         require_non_negative("gap_min_m", self.gap_min_m)
         if self.gap_max_m < self.gap_min_m:
             raise ConfigError(f"gap_max_m must be >= gap_min_m, got {self.gap_max_m=}, {self.gap_min_m=}")
         require_in_range("joint_jitter", self.joint_jitter, 0.0, 1.0)
+        require_in_range("lateral_offset_max", self.lateral_offset_max, 0.0, 1.0)
+        require_positive("local_support_radius_m", self.local_support_radius_m)
         if not 1 <= self.min_active_fingers <= self.max_active_fingers:
             raise ConfigError(
                 f"need 1 <= min_active_fingers <= max_active_fingers, got "

@@ -174,10 +174,20 @@ def random_init(problem: GraspProblem, batch_size: int, generator: torch.Generat
             if "palm_center" in hand.keypoint_names
             else (fk.keypoints.mean(1))
         )  # (B, 3)
-        # Support distance of the object along d: the palm starts `gap` beyond the surface.
-        support = (pts @ d.T).max(dim=0).values  # (B,)
-        target = centre + d * (support[:, None] + gap)  # (B, 3)
+        offset, support = _approach_line(pts, d, cfg.lateral_offset_max, cfg.local_support_radius_m, generator)
+        target = centre + offset + d * (support[:, None] + gap)  # (B, 3)
         t = target - (R @ p_palm.unsqueeze(-1)).squeeze(-1)
+        if cfg.pinch_frac > 0:
+            kn = hand.keypoint_names
+            tips = [kn.index(n) for n in ("index_tip", "middle_tip") if n in kn]
+            if "thumb_tip" in kn and tips:
+                p_pinch = 0.5 * (fk.keypoints[:, kn.index("thumb_tip")] + fk.keypoints[:, tips].mean(1))
+                off2, sup2 = _approach_line(pts, d, 1.0, cfg.pinch_support_radius_m, generator)
+                depth = cfg.pinch_depth_max_m * torch.rand(B, 1, generator=generator, dtype=dt)
+                target2 = centre + off2 + d * (sup2[:, None] - depth)
+                t2 = target2 - (R @ p_pinch.unsqueeze(-1)).squeeze(-1)
+                use = torch.rand(B, 1, generator=generator, dtype=dt) < cfg.pinch_frac
+                t = torch.where(use, t2, t)
         regions = problem.regions[h]
         act = _sample_active(
             regions_is_thumb=regions.is_thumb.cpu(),
@@ -196,6 +206,32 @@ def random_init(problem: GraspProblem, batch_size: int, generator: torch.Generat
             )
         )
     return GraspState(tuple(hands))
+
+
+def _approach_line(
+    pts: torch.Tensor, d: torch.Tensor, max_frac: float, radius: float, generator: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Lateral offsets (B, 3) of the approach lines and the object's support along them (B,).
+
+    Each candidate's line runs along ``d`` through ``centre + offset``, where ``offset`` is a
+    random fraction (uniform in ``[0, max_frac]``) of the part perpendicular to ``d`` of a
+    random object point (``pts``, relative to the centre): so the palm can face a rim, a handle
+    or an edge instead of always the middle. The support is the largest ``pts . d`` over the
+    points within ``radius`` of the line (the whole object's when none is).
+    """
+    B = d.shape[0]
+    pick = torch.randint(0, pts.shape[0], (B,), generator=generator)
+    p = pts[pick]  # (B, 3)
+    lateral = p - (p * d).sum(-1, keepdim=True) * d
+    frac = max_frac * torch.rand(B, 1, generator=generator, dtype=d.dtype)
+    offset = frac * lateral  # (B, 3), perpendicular to d
+    along = d @ pts.T  # (B, P)
+    rel = pts.unsqueeze(0) - offset.unsqueeze(1)  # (B, P, 3)
+    perp = (rel - (rel * d.unsqueeze(1)).sum(-1, keepdim=True) * d.unsqueeze(1)).norm(dim=-1)  # (B, P)
+    near = perp <= radius
+    local = along.masked_fill(~near, -float("inf")).max(dim=1).values
+    support = torch.where(near.any(dim=1), local, along.max(dim=1).values)
+    return offset, support
 
 
 def _palm_normal(hand: object) -> tuple[float, float, float]:
