@@ -88,10 +88,6 @@ class OptimizerConfig(Config):
     lr_rotation: float = 2e-2
     lr_joints: float = 3e-2
     final_lr_frac: float = 0.1
-    noise_translation_m: float = 0.0
-    noise_rotation: float = 0.0
-    noise_joints: float = 0.0
-    noise_until_frac: float = 0.5
 
     def __post_init__(self) -> None:
         if self.iterations < 0:
@@ -118,8 +114,8 @@ class InitConfig(Config):
     max_active_fingers: int = 4
     lateral_offset_max: float = 0.0
     local_support_radius_m: float = 0.05
-    pinch_frac: float = 0.0
-    pinch_support_radius_m: float = 0.015
+    pinch_frac: float = 1.0
+    pinch_support_radius_m: float = 0.03
     pinch_depth_max_m: float = 0.02
 
     def __post_init__(self) -> None:

@@ -118,7 +118,6 @@ def optimize(
         )
 
     history: list[float] = []
-    noise_gen = torch.Generator().manual_seed(problem.config.seed + 1)
     n_it = oc.iterations
     worst: torch.Tensor | None = None  # (B, K, 6) per-candidate worst wrench directions
     for it in range(n_it):
@@ -130,16 +129,6 @@ def optimize(
         terms.total.sum().backward()  # type: ignore[no-untyped-call]
         opt.step()
         with torch.no_grad():
-            noise = max(0.0, 1.0 - it / max(oc.noise_until_frac * n_it, 1e-9))
-            if noise > 0 and (oc.noise_translation_m > 0 or oc.noise_rotation > 0 or oc.noise_joints > 0):
-                for leaf, sd in zip(
-                    [x for tr in leaves for x in tr],
-                    [oc.noise_translation_m, oc.noise_rotation, oc.noise_joints] * len(leaves),
-                    strict=True,
-                ):
-                    if sd > 0:
-                        eps = torch.randn(leaf.shape, generator=noise_gen, dtype=torch.float64)
-                        leaf.add_((noise * sd * eps).to(leaf.device, leaf.dtype))
             for (_, _, q), (lo, hi) in zip(leaves, bounds, strict=True):
                 q.copy_(torch.maximum(torch.minimum(q, hi), lo))
             worst = _track_worst(problem, probe.wrenches, probe.weights, worst, it)
