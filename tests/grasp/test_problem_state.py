@@ -38,8 +38,12 @@ def test_problem_rejects_three_hands(apple, xhand) -> None:  # type: ignore[no-u
         build_grasp_problem([xhand, xhand, xhand], apple, CFG)
 
 
+PALM_CFG = dataclasses.replace(CFG, init=dataclasses.replace(CFG.init, pinch_frac=0.0))
+
+
 def test_random_init_faces_object_and_is_seeded(apple, xhand) -> None:  # type: ignore[no-untyped-def]
-    p = build_grasp_problem([xhand], apple, CFG)
+    # the palm-anchored init without lateral offsets: the palm faces the centre
+    p = build_grasp_problem([xhand], apple, PALM_CFG)
     a = random_init(p, 16, torch.Generator().manual_seed(3))
     b = random_init(p, 16, torch.Generator().manual_seed(3))
     assert torch.equal(a.hands[0].q, b.hands[0].q)
@@ -63,6 +67,88 @@ def test_random_init_faces_object_and_is_seeded(apple, xhand) -> None:  # type: 
     assert ((n_f >= 2) & (n_f <= 4)).all()
 
 
+def _palm(xhand, hs):  # type: ignore[no-untyped-def]
+    """Palm centres (B, 3) of a hand state."""
+    return xhand.forward_kinematics(hs.q, hs.T_object_wrist).keypoints[
+        :, xhand.keypoint_names.index("palm_center")
+    ]
+
+
+def _pinch_points(xhand, hs):  # type: ignore[no-untyped-def]
+    """Palm normals (B, 3) and thumb-finger midpoints (B, 3) of an initial hand state."""
+    fk = xhand.forward_kinematics(hs.q, hs.T_object_wrist)
+    kn = xhand.keypoint_names
+    tips = fk.keypoints[:, [kn.index("index_tip"), kn.index("middle_tip")]].mean(1)
+    return hs.T_object_wrist[:, :3, 1], 0.5 * (fk.keypoints[:, kn.index("thumb_tip")] + tips)
+
+
+def test_pinch_init_puts_a_local_surface_between_thumb_and_fingers(apple, xhand) -> None:  # type: ignore[no-untyped-def]
+    p = build_grasp_problem([xhand], apple, CFG)  # the default: every candidate pinch-anchored
+    ic = CFG.init
+    assert ic.pinch_frac == 1.0
+    hs = random_init(p, 48, torch.Generator().manual_seed(5)).hands[0]
+    normal, pinch = _pinch_points(xhand, hs)
+    d = -normal  # the approach direction, object -> hand
+    # Brute force over the object points: the extent along d of those within the support
+    # radius of the line through the pinch point along d (the line's lateral offset).
+    rel = p.object_points.unsqueeze(0) - pinch.unsqueeze(1)  # (B, P, 3)
+    along = (rel * d.unsqueeze(1)).sum(-1)  # (B, P) height of each point above the pinch point
+    perp = (rel - along.unsqueeze(-1) * d.unsqueeze(1)).norm(dim=-1)
+    near = perp <= ic.pinch_support_radius_m
+    assert near.any(dim=1).all()  # every line meets the object
+    depth = along.masked_fill(~near, -float("inf")).max(dim=1).values  # support above the pinch point
+    assert (depth >= -1e-9).all()
+    assert (depth <= ic.pinch_depth_max_m + 1e-9).all()
+    assert depth.std() > 0.2 * ic.pinch_depth_max_m / 3**0.5  # depths really are spread
+    # The lines are offset from the centre (not all through it), within the object's extent.
+    lateral = (p.centre - pinch) - ((p.centre - pinch) * d).sum(-1, keepdim=True) * d
+    extent = (p.object_points - p.centre).norm(dim=-1).max()
+    assert (lateral.norm(dim=-1) <= extent + 1e-9).all()
+    assert (lateral.norm(dim=-1) > 0.01).float().mean() > 0.5
+    # The palm itself stays out of the apple (the fingers are about 8 cm long).
+    palm = _palm(xhand, hs)
+    assert (apple.sdf.query(palm).sdf > 0).all()
+    # Seeded: the same generator state gives the same candidates, another one different ones.
+    again = random_init(p, 48, torch.Generator().manual_seed(5)).hands[0]
+    other = random_init(p, 48, torch.Generator().manual_seed(6)).hands[0]
+    assert torch.equal(again.t_object_wrist, hs.t_object_wrist)
+    assert torch.equal(again.q, hs.q)
+    assert not torch.allclose(other.t_object_wrist, hs.t_object_wrist)
+
+
+def test_pinch_fraction_mixes_the_anchors(apple, xhand) -> None:  # type: ignore[no-untyped-def]
+    half = dataclasses.replace(CFG, init=dataclasses.replace(CFG.init, pinch_frac=0.5, gap_min_m=0.01))
+    p = build_grasp_problem([xhand], apple, half)
+    hs = random_init(p, 200, torch.Generator().manual_seed(0)).hands[0]
+    normal, pinch = _pinch_points(xhand, hs)
+    palm = _palm(xhand, hs)
+    # Palm-anchored candidates have the palm gap_min..gap_max beyond the whole object's extent
+    # along d (no lateral offset by default); pinch-anchored ones have their thumb-finger
+    # midpoint at most pinch_depth_max below the extent near their line, so the palm is far
+    # beyond it (the thumb-finger midpoint is 7-12 cm out of the palm).
+    d = -normal
+    support = ((p.object_points - p.centre) @ d.T).max(dim=0).values
+    palm_gap = ((palm - p.centre) * d).sum(-1) - support
+    palm_anchor = (palm_gap >= 0.01 - 1e-9) & (palm_gap <= half.init.gap_max_m + 1e-9)
+    assert 0.35 < float(palm_anchor.float().mean()) < 0.65
+    pinch_gap = ((pinch - p.centre) * d).sum(-1) - support
+    assert (pinch_gap[~palm_anchor] <= 1e-9).all()  # a midpoint never starts beyond the object
+
+
+def test_lateral_offsets_of_the_palm_anchor(apple, xhand) -> None:  # type: ignore[no-untyped-def]
+    cfg = dataclasses.replace(CFG, init=dataclasses.replace(PALM_CFG.init, lateral_offset_max=1.0))
+    p = build_grasp_problem([xhand], apple, cfg)
+    hs = random_init(p, 64, torch.Generator().manual_seed(1)).hands[0]
+    palm = _palm(xhand, hs)
+    d = -hs.T_object_wrist[:, :3, 1]
+    rel = palm - p.centre
+    lateral = (rel - (rel * d).sum(-1, keepdim=True) * d).norm(dim=-1)
+    extent = (p.object_points - p.centre).norm(dim=-1).max()
+    assert (lateral <= extent + 1e-9).all()
+    assert (lateral > 0.005).float().mean() > 0.5
+    assert (apple.sdf.query(palm).sdf > 0).all()  # still outside: the palm sits beyond the local support
+
+
 def test_random_init_respects_table(apple, xhand) -> None:  # type: ignore[no-untyped-def]
     z0 = float(apple.surface_points[:, 2].min())
     p = build_grasp_problem([xhand], apple, CFG, table=TablePlane((0.0, 0.0, 1.0), z0))
@@ -71,17 +157,25 @@ def test_random_init_respects_table(apple, xhand) -> None:  # type: ignore[no-un
     palm = xhand.forward_kinematics(hs.q, hs.T_object_wrist).keypoints[
         :, xhand.keypoint_names.index("palm_center")
     ]
-    # Approach directions are reflected above the table: the palm never starts below the centre.
-    assert (palm[:, 2] >= p.centre[2] - 1e-9).all()
+    # Approach directions are reflected above the table: every palm faces down or sideways and
+    # starts above the table plane.
+    approach = -hs.T_object_wrist[:, :3, 1]  # object -> hand
+    assert (approach[:, 2] >= -1e-9).all()
+    assert (palm[:, 2] > z0).all()  # pinch starts with a keypoint under the table fall back
+    palm_cfg = build_grasp_problem([xhand], apple, PALM_CFG, table=TablePlane((0.0, 0.0, 1.0), z0))
+    hs = random_init(palm_cfg, 64, torch.Generator().manual_seed(0)).hands[0]
+    palm = xhand.forward_kinematics(hs.q, hs.T_object_wrist).keypoints[
+        :, xhand.keypoint_names.index("palm_center")
+    ]
+    assert (palm[:, 2] >= p.centre[2] - 1e-9).all()  # palm anchor: never below the centre
 
 
 def test_bimanual_init_opposite_sides(apple, xhand, xhand_left) -> None:  # type: ignore[no-untyped-def]
     p = build_grasp_problem([xhand, xhand_left], apple, CFG)
     s = random_init(p, 32, torch.Generator().manual_seed(1))
-    d0 = s.hands[0].t_object_wrist - p.centre
-    d1 = s.hands[1].t_object_wrist - p.centre
-    cos = (d0 * d1).sum(-1) / (d0.norm(dim=-1) * d1.norm(dim=-1))
-    assert (cos < 0.5).float().mean() > 0.9
+    n0 = s.hands[0].T_object_wrist[:, :3, 1]  # palm normals: each hand faces along -d
+    n1 = s.hands[1].T_object_wrist[:, :3, 1]
+    assert ((n0 * n1).sum(-1) < -0.5).float().mean() > 0.9
 
 
 def test_state_from_poses(apple, xhand) -> None:  # type: ignore[no-untyped-def]
@@ -103,3 +197,9 @@ def test_config_validation() -> None:
     with pytest.raises(ConfigError, match="w_fc"):
         dataclasses.replace(CFG.energy, w_fc=-1.0)
     assert GraspConfig.from_yaml(CFG.to_yaml()) == CFG
+    with pytest.raises(ConfigError, match="pinch_frac must lie in"):
+        dataclasses.replace(CFG.init, pinch_frac=1.5)
+    with pytest.raises(ConfigError, match="pinch_support_radius_m"):
+        dataclasses.replace(CFG.init, pinch_support_radius_m=0.0)
+    with pytest.raises(ConfigError, match="lateral_offset_max must lie in"):
+        dataclasses.replace(CFG.init, lateral_offset_max=-0.1)

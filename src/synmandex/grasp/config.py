@@ -101,10 +101,16 @@ class OptimizerConfig(Config):
 class InitConfig(Config):
     """The random initialiser (the paper's "optimization-only" baseline).
 
-    The palm centre is placed on a shell around the object at ``surface gap`` metres from its
-    bounding sphere, palm normal towards the object centre, with a random roll about the
-    approach axis; joints are the open pose plus a random fraction (up to ``joint_jitter``)
-    of the closing direction's range.
+    The palm faces the object from a random direction ``d`` with a random roll about it; joints
+    are the open pose plus a random fraction (up to ``joint_jitter``) of the closing
+    direction's range. A fraction ``pinch_frac`` of the candidates is anchored by the
+    thumb-finger midpoint, placed up to ``pinch_depth_max_m`` below the first surface along an
+    approach line offset laterally from the centre (the object's extent along ``d`` within
+    ``pinch_support_radius_m`` of the line), so that a thin part starts between thumb and
+    fingers; the others by the palm centre, ``gap_min_m``-``gap_max_m`` beyond the object's
+    extent along a line through the centre offset by up to ``lateral_offset_max`` of a random
+    surface point's lateral offset (its support within ``local_support_radius_m``).
+    See :func:`~synmandex.grasp.state.random_init`.
     """
 
     gap_min_m: float = 0.0
@@ -125,6 +131,9 @@ class InitConfig(Config):
         require_in_range("joint_jitter", self.joint_jitter, 0.0, 1.0)
         require_in_range("lateral_offset_max", self.lateral_offset_max, 0.0, 1.0)
         require_positive("local_support_radius_m", self.local_support_radius_m)
+        require_in_range("pinch_frac", self.pinch_frac, 0.0, 1.0)
+        require_positive("pinch_support_radius_m", self.pinch_support_radius_m)
+        require_non_negative("pinch_depth_max_m", self.pinch_depth_max_m)
         if not 1 <= self.min_active_fingers <= self.max_active_fingers:
             raise ConfigError(
                 f"need 1 <= min_active_fingers <= max_active_fingers, got "

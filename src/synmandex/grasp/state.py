@@ -122,11 +122,22 @@ def _rotation_facing(u: torch.Tensor, roll: torch.Tensor, palm_axis: torch.Tenso
 
 
 def random_init(problem: GraspProblem, batch_size: int, generator: torch.Generator) -> GraspState:
-    """The random initialiser: palm on a shell around the object, facing it, random joints.
+    """The random initialiser: the hand facing the object from a random direction, random joints.
 
-    The palm centre is placed ``gap`` beyond the object's support plane along a random
-    direction ``d`` from the bounding-box centre (the object's extent in that direction),
-    with the palm normal along ``-d``.
+    A random direction ``d`` gives the palm normal (``-d``) and a random roll about it. Two
+    anchors place the hand along an approach line parallel to ``d`` (see
+    :func:`_approach_line`; ``support`` is the object's extent along ``d`` near that line):
+
+    - *palm* (a fraction ``1 - pinch_frac``): the palm centre ``gap`` beyond the support, the
+      line through the bounding-box centre offset laterally by up to ``lateral_offset_max``
+      of a random object point's lateral offset (0: always the centre);
+    - *pinch* (a fraction ``pinch_frac``, the default for all): the midpoint between the thumb
+      tip and the index/middle fingertips, in the initial joint pose, at ``depth`` (uniform in
+      ``[0, pinch_depth_max_m]``) *below* the local support (points within
+      ``pinch_support_radius_m`` of a line offset by up to a whole random lateral offset), so
+      that the part of the object there (a rim, a handle, an edge, a thin wall) starts between
+      the thumb and the fingers. Hands without those keypoints, and pinch starts with a
+      keypoint below the table, use the palm anchor.
 
     For two hands the second hand starts on the opposite side (its direction is the first's
     negated, jittered). With a table, directions below the table plane are reflected above.
@@ -174,10 +185,12 @@ def random_init(problem: GraspProblem, batch_size: int, generator: torch.Generat
             if "palm_center" in hand.keypoint_names
             else (fk.keypoints.mean(1))
         )  # (B, 3)
-        offset, support = _approach_line(pts, d, cfg.lateral_offset_max, cfg.local_support_radius_m, generator)
+        offset, support = _approach_line(
+            pts, d, cfg.lateral_offset_max, cfg.local_support_radius_m, generator
+        )
         target = centre + offset + d * (support[:, None] + gap)  # (B, 3)
         t = target - (R @ p_palm.unsqueeze(-1)).squeeze(-1)
-        if cfg.pinch_frac > 0:
+        if cfg.pinch_frac > 0:  # the pinch anchor, for a random pinch_frac of the candidates
             kn = hand.keypoint_names
             tips = [kn.index(n) for n in ("index_tip", "middle_tip") if n in kn]
             if "thumb_tip" in kn and tips:
@@ -187,6 +200,10 @@ def random_init(problem: GraspProblem, batch_size: int, generator: torch.Generat
                 target2 = centre + off2 + d * (sup2[:, None] - depth)
                 t2 = target2 - (R @ p_pinch.unsqueeze(-1)).squeeze(-1)
                 use = torch.rand(B, 1, generator=generator, dtype=dt) < cfg.pinch_frac
+                if problem.table is not None:  # a pinch start with a keypoint under the table: palm anchor
+                    kp = fk.keypoints @ R.transpose(1, 2) + t2.unsqueeze(1)  # (B, K, 3) object frame
+                    n_t = torch.tensor(problem.table.normal, dtype=dt)
+                    use = use & ((kp @ n_t) > problem.table.offset).all(dim=1, keepdim=True)
                 t = torch.where(use, t2, t)
         regions = problem.regions[h]
         act = _sample_active(
