@@ -178,6 +178,23 @@ def test_bimanual_init_opposite_sides(apple, xhand, xhand_left) -> None:  # type
     assert ((n0 * n1).sum(-1) < -0.5).float().mean() > 0.9
 
 
+def test_pairs_use_the_palm_anchor_by_default(apple, xhand, xhand_left) -> None:  # type: ignore[no-untyped-def]
+    p = build_grasp_problem([xhand, xhand_left], apple, CFG)
+    s = random_init(p, 32, torch.Generator().manual_seed(2))
+    for hand, hs in zip((xhand, xhand_left), s.hands, strict=True):
+        d = -hs.T_object_wrist[:, :3, 1]
+        palm = _palm(hand, hs)
+        support = ((p.object_points - p.centre) @ d.T).max(dim=0).values
+        gap = ((palm - p.centre) * d).sum(-1) - support  # the palm 0-3 cm beyond the object
+        assert (gap >= CFG.init.gap_min_m - 1e-9).all()
+        assert (gap <= CFG.init.gap_max_m + 1e-9).all()
+    pinch = dataclasses.replace(CFG, init=dataclasses.replace(CFG.init, pinch_frac_pair=1.0))
+    s2 = random_init(
+        build_grasp_problem([xhand, xhand_left], apple, pinch), 32, torch.Generator().manual_seed(2)
+    )
+    assert not torch.allclose(s2.hands[0].t_object_wrist, s.hands[0].t_object_wrist)
+
+
 def test_state_from_poses(apple, xhand) -> None:  # type: ignore[no-untyped-def]
     p = build_grasp_problem([xhand], apple, CFG)
     s = random_init(p, 4, torch.Generator().manual_seed(0))

@@ -103,7 +103,8 @@ class InitConfig(Config):
 
     The palm faces the object from a random direction ``d`` with a random roll about it; joints
     are the open pose plus a random fraction (up to ``joint_jitter``) of the closing
-    direction's range. A fraction ``pinch_frac`` of the candidates is anchored by the
+    direction's range. A fraction ``pinch_frac`` of the candidates (``pinch_frac_pair`` for a
+    hand pair, whose two hands collided on the same rim) is anchored by the
     thumb-finger midpoint, placed up to ``pinch_depth_max_m`` below the first surface along an
     approach line offset laterally from the centre (the object's extent along ``d`` within
     ``pinch_support_radius_m`` of the line), so that a thin part starts between thumb and
@@ -121,6 +122,7 @@ class InitConfig(Config):
     lateral_offset_max: float = 0.0
     local_support_radius_m: float = 0.05
     pinch_frac: float = 1.0
+    pinch_frac_pair: float = 0.0
     pinch_support_radius_m: float = 0.03
     pinch_depth_max_m: float = 0.02
 
@@ -132,6 +134,7 @@ class InitConfig(Config):
         require_in_range("lateral_offset_max", self.lateral_offset_max, 0.0, 1.0)
         require_positive("local_support_radius_m", self.local_support_radius_m)
         require_in_range("pinch_frac", self.pinch_frac, 0.0, 1.0)
+        require_in_range("pinch_frac_pair", self.pinch_frac_pair, 0.0, 1.0)
         require_positive("pinch_support_radius_m", self.pinch_support_radius_m)
         require_non_negative("pinch_depth_max_m", self.pinch_depth_max_m)
         if not 1 <= self.min_active_fingers <= self.max_active_fingers:

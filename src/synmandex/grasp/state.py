@@ -131,7 +131,8 @@ def random_init(problem: GraspProblem, batch_size: int, generator: torch.Generat
     - *palm* (a fraction ``1 - pinch_frac``): the palm centre ``gap`` beyond the support, the
       line through the bounding-box centre offset laterally by up to ``lateral_offset_max``
       of a random object point's lateral offset (0: always the centre);
-    - *pinch* (a fraction ``pinch_frac``, the default for all): the midpoint between the thumb
+    - *pinch* (a fraction ``pinch_frac`` for one hand, the default for all;
+      ``pinch_frac_pair`` for a pair, 0 by default): the midpoint between the thumb
       tip and the index/middle fingertips, in the initial joint pose, at ``depth`` (uniform in
       ``[0, pinch_depth_max_m]``) *below* the local support (points within
       ``pinch_support_radius_m`` of a line offset by up to a whole random lateral offset), so
@@ -190,7 +191,8 @@ def random_init(problem: GraspProblem, batch_size: int, generator: torch.Generat
         )
         target = centre + offset + d * (support[:, None] + gap)  # (B, 3)
         t = target - (R @ p_palm.unsqueeze(-1)).squeeze(-1)
-        if cfg.pinch_frac > 0:  # the pinch anchor, for a random pinch_frac of the candidates
+        pinch_frac = cfg.pinch_frac if problem.num_hands == 1 else cfg.pinch_frac_pair
+        if pinch_frac > 0:  # the pinch anchor, for a random fraction of the candidates
             kn = hand.keypoint_names
             tips = [kn.index(n) for n in ("index_tip", "middle_tip") if n in kn]
             if "thumb_tip" in kn and tips:
@@ -199,7 +201,7 @@ def random_init(problem: GraspProblem, batch_size: int, generator: torch.Generat
                 depth = cfg.pinch_depth_max_m * torch.rand(B, 1, generator=generator, dtype=dt)
                 target2 = centre + off2 + d * (sup2[:, None] - depth)
                 t2 = target2 - (R @ p_pinch.unsqueeze(-1)).squeeze(-1)
-                use = torch.rand(B, 1, generator=generator, dtype=dt) < cfg.pinch_frac
+                use = torch.rand(B, 1, generator=generator, dtype=dt) < pinch_frac
                 if problem.table is not None:  # a pinch start with a keypoint under the table: palm anchor
                     kp = fk.keypoints @ R.transpose(1, 2) + t2.unsqueeze(1)  # (B, K, 3) object frame
                     n_t = torch.tensor(problem.table.normal, dtype=dt)
