@@ -16,10 +16,16 @@ import numpy as np
 import pytest
 
 from synmandex.dataset import open_dataset, validate_dataset
-from synmandex.dataset.schema import FAILURE_STAGE, FUNNEL_STAGES, ObjectEntry, funnel_counts
+from synmandex.dataset.schema import (
+    FAILURE_STAGE,
+    FUNNEL_STAGES,
+    ObjectEntry,
+    funnel_counts,
+    yaw_about_object,
+)
 from synmandex.errors import AssetNotFoundError, ConfigError, DatasetError
 from synmandex.pipeline.config import GenerateConfig, object_seed
-from synmandex.pipeline.funnel import entry_name, generate_object, yaw_about_object
+from synmandex.pipeline.funnel import entry_name, generate_object
 from synmandex.pipeline.run import generate, resolve_objects
 
 

@@ -127,11 +127,7 @@ class ObjectEntry:
     def T_world_object_of(self, i: int) -> np.ndarray:
         """(4, 4) candidate ``i``'s object pose in its rollout (``T_world_object`` turned by
         ``object_yaw[i]`` about world z through the object's origin)."""
-        c, s = float(np.cos(self.object_yaw[i])), float(np.sin(self.object_yaw[i]))
-        Rz = np.array([[c, -s, 0.0, 0.0], [s, c, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
-        out = Rz @ self.T_world_object
-        out[:3, 3] = self.T_world_object[:3, 3]
-        return np.asarray(out)
+        return np.asarray(yaw_about_object(self.T_world_object, self.object_yaw[i : i + 1])[0])
 
     def trajectory(self, k: int) -> dict[str, np.ndarray]:
         """Rollout ``k``'s step arrays (``t``, ``q_arm``, ``q_hand``, ``object_pose7``)."""
@@ -213,6 +209,18 @@ def check_entry(e: ObjectEntry) -> None:
     ):  # fmt: skip
         if not np.isfinite(getattr(e, name)).all():
             raise NonFiniteError(f"ObjectEntry {e.name!r}: {name} holds NaN or inf")
+
+
+def yaw_about_object(T_world_object: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """``(K, 4, 4)`` object poses turned by ``yaw (K,)`` about the world z axis through the
+    object's origin (the same resting pose on the table, another heading)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    Rz = np.zeros((yaw.shape[0], 4, 4))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1] = c, -s, s, c
+    Rz[:, 2, 2] = Rz[:, 3, 3] = 1.0
+    out = np.einsum("kij,jl->kil", Rz, T_world_object)
+    out[:, :3, 3] = T_world_object[:3, 3]
+    return np.asarray(out)
 
 
 def funnel_counts(first_failed: np.ndarray) -> dict[str, int]:

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from synmandex.dataset.schema import PHASES, ObjectEntry, check_entry
+from synmandex.dataset.schema import PHASES, ObjectEntry, check_entry, yaw_about_object
 from synmandex.pipeline.config import GenerateConfig, object_seed
 
 if TYPE_CHECKING:
@@ -316,18 +316,6 @@ def _stable(
                     f"under {v.failed_phase}",
                 )  # fmt: skip
     return q_sq, time.perf_counter() - t0
-
-
-def yaw_about_object(T_world_object: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """``(K, 4, 4)`` object poses turned by ``yaw (K,)`` about the world z axis through the
-    object's origin (the same resting pose on the table, another heading)."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    Rz = np.zeros((yaw.shape[0], 4, 4))
-    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1] = c, -s, s, c
-    Rz[:, 2, 2] = Rz[:, 3, 3] = 1.0
-    out = np.einsum("kij,jl->kil", Rz, T_world_object)
-    out[:, :3, 3] = T_world_object[:3, 3]
-    return np.asarray(out)
 
 
 def placement_yaws(
