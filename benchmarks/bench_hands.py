@@ -3,7 +3,8 @@
 Run: ``make bench`` or ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_hands.py``
 (``--compiled`` adds rows for ``HandConfig(compile=True)``, which compiles for minutes first;
 ``--threads N`` sets torch's threads; ``--acceptance-only`` stops after the FK + surface
-points + self-collision rows).
+points + self-collision rows). ``torch_kernels_*`` rows repeat the acceptance rows with
+``HandConfig(kernels="torch")`` (the eager torch self-collision kernels instead of numba).
 ``*_reference_ms`` rows time the reference kernels (``collision.union_signed_distance``,
 ``collision.capsule_capsule_distance``) on the same inputs, for the speed-up. ``*_cpu_ms``
 rows are the best process CPU time of the same call (on a shared machine the wall time also
@@ -51,6 +52,17 @@ def fk_surface_self(hand: HandModel, results: dict[str, object], prefix: str, ge
             loss.backward()
 
         key = f"{prefix}B{B}_fk_surface_selfcollision"
+        if B == 1024:  # where the forward time goes, each call timed on its own (CPU ms)
+            with torch.inference_mode():
+                fk = hand.forward_kinematics(q, T, limits="ignore")
+                parts: dict[str, Callable[[], object]] = {
+                    "fk": lambda q=q, T=T: hand.forward_kinematics(q, T, limits="ignore"),
+                    "surface_points": lambda fk=fk: hand.surface_points(fk),
+                    "self_collision": lambda fk=fk: hand.self_collision_distance(fk),
+                }
+                results[f"{key}_parts_cpu_ms"] = {
+                    k: round(1e3 * best_of_cpu(f, repeats=10), 3) for k, f in parts.items()
+                }
         results[f"{key}_ms"] = round(1e3 * best_of(fwd, repeats=10), 3)
         results[f"{key}_cpu_ms"] = round(1e3 * best_of_cpu(fwd, repeats=10), 3)
         results[f"{key}_fwd_bwd_ms"] = round(1e3 * best_of(fwd_bwd, repeats=5), 3)
@@ -78,6 +90,8 @@ def main() -> None:
     }
     gen = torch.Generator().manual_seed(0)
     fk_surface_self(hand, results, "", gen)
+    # the same with the eager torch self-collision kernels instead of the fused numba ones
+    fk_surface_self(get_hand("xhand_right", HandConfig(kernels="torch")), results, "torch_kernels_", gen)
     if args.compiled:
         compiled = get_hand("xhand_right", HandConfig(compile=True))
         t0 = time.perf_counter()

@@ -201,7 +201,7 @@ def forward_kinematics_soa(
     1. gather one joint value per link (level order, links grouped by tree depth) as
        ``(L, B)`` rows and build every local transform at once,
        ``T_parent_link = basis_0 + sin q basis_1 + (1 - cos q) basis_2 + q basis_3`` (see
-       :func:`joint_motion_fast`), three fused multiply-adds on ``(L, 3, 4, B)``;
+       :func:`joint_motion_fast`), one batched product ``(L, 12, 4) @ (L, 4, B)``;
     2. compose the tree level by level, ``T[level d] = T[level d - 1][parents] T_local[level d]``,
        as three broadcast multiply-adds on ``(L_d, 3, 4, B)`` per depth (3x4 affine product,
        no small-matrix matmul); an optional ``T_world_root (B, 4, 4)`` is composed into the
@@ -216,10 +216,9 @@ def forward_kinematics_soa(
     L = buf.order_basis.shape[0]
     q_pad = torch.cat([q.T, q.new_zeros(1, B)], dim=0)  # (J + 1, B)
     q_link = q_pad.index_select(0, buf.order_joint_index)  # (L, B) level order
-    basis = buf.order_basis.view(L, 4, 4, 4)[:, :, :3].permute(1, 0, 2, 3).unsqueeze(-1)  # (4, L, 3, 4, 1)
-    T_local = torch.addcmul(basis[0], basis[1], torch.sin(q_link)[:, None, None])  # (L, 3, 4, B)
-    T_local.addcmul_(basis[2], (1.0 - torch.cos(q_link))[:, None, None])
-    T_local.addcmul_(basis[3], q_link[:, None, None])
+    basis = buf.order_basis.view(L, 4, 4, 4)[:, :, :3].permute(0, 2, 3, 1).reshape(L, 12, 4)  # (L, 12, 4)
+    coeff = torch.stack([torch.ones_like(q_link), torch.sin(q_link), 1.0 - torch.cos(q_link), q_link], 1)
+    T_local = torch.bmm(basis, coeff).view(L, 3, 4, B)  # (L, 12, 4) @ (L, 4, B): (L, 3, 4, B)
     start, stop = buf.level_slices[0]
     prev = T_local[start:stop]  # (1, 3, 4, B) the root
     if T_world_root is not None:
@@ -277,6 +276,24 @@ def points_on_links(
     return (T[..., :3, :3] @ p_link[..., None]).squeeze(-1) + T[..., :3, 3]  # (B, N, 3)
 
 
+def points_on_links_soa(T_soa: torch.Tensor, link_index: torch.Tensor, p_link: torch.Tensor) -> torch.Tensor:
+    """:func:`points_on_links` on the link poses of :func:`forward_kinematics_soa`.
+
+    Args:
+        T_soa: (L, 3, 4, B) affine top rows, batch innermost.
+        link_index: (N,) long, the link each point is fixed to.
+        p_link: (N, 3) the points in their link's frame.
+
+    Returns:
+        (B, N, 3) points (contiguous): ``R p + t`` as three multiply-adds over ``(N, 3, B)``.
+    """
+    T = T_soa.index_select(0, link_index)  # (N, 3, 4, B)
+    p = p_link[:, None, :, None]  # (N, 1, 3, 1)
+    out = torch.addcmul(T[:, :, 3], T[:, :, 0], p[:, :, 0])  # (N, 3, B)
+    out = out.addcmul(T[:, :, 1], p[:, :, 1]).addcmul(T[:, :, 2], p[:, :, 2])
+    return out.permute(2, 0, 1).contiguous()  # (B, N, 3)
+
+
 def rotate_on_links(
     T_frame_link: torch.Tensor, link_index: torch.Tensor, v_link: torch.Tensor
 ) -> torch.Tensor:
@@ -296,38 +313,38 @@ def points_on_links_grouped(
         link_slices: ``(link, start, stop)`` for every link that has points.
 
     Returns:
-        (B, P, 3) points, as a transposed view of a (B, 3, P) tensor. One GEMM per link,
-        ``(B * 3, 4) @ (4, P_l)`` on homogeneous points, instead of one gathered 3x3 matrix
-        per point.
+        (B, P, 3) points, as a transposed view of a point-major (P, B, 3) tensor. One GEMM per
+        link, ``[p, 1] (P_l, 4) @ T (4, B * 3)`` on homogeneous points, instead of one
+        gathered 3x3 matrix per point.
     """
-    p_h = torch.cat([p_link, p_link.new_ones(p_link.shape[0], 1)], dim=1).T  # (4, P)
+    p_h = torch.cat([p_link, p_link.new_ones(p_link.shape[0], 1)], dim=1)  # (P, 4)
     return _grouped_transform(T_frame_link[..., :3, :], p_h, link_slices)
 
 
 def _grouped_transform(
-    M_link: torch.Tensor, v_t: torch.Tensor, link_slices: tuple[tuple[int, int, int], ...]
+    M_link: torch.Tensor, v: torch.Tensor, link_slices: tuple[tuple[int, int, int], ...]
 ) -> torch.Tensor:
-    """``M_link[:, link] @ v_t[:, start:stop]`` for every link slice: (B, L, 3, K), (K, P) -> (B, P, 3).
+    """``M_link[:, link] @ v[start:stop].T`` for every link slice: (B, L, 3, K), (P, K) -> (B, P, 3).
 
-    Without autograd each GEMM writes straight into its columns of one (B * 3, P) output
-    (no concatenation copy); with autograd the per-link products are concatenated.
+    The link matrices are laid out once as ``(L, K, B * 3)``, so each link's product
+    ``v[start:stop] (P_l, K) @ M (K, B * 3)`` fills whole contiguous rows of one point-major
+    ``(P, B * 3)`` output: without autograd the GEMMs write straight into it (no
+    concatenation copy, no strided output); with autograd the per-link rows are concatenated.
     """
-    B, _, _, K = M_link.shape
-    P = v_t.shape[1]
-    if not (torch.is_grad_enabled() and (M_link.requires_grad or v_t.requires_grad)):
-        out = M_link.new_empty(B * 3, P)  # (B * 3, P)
+    B, L, _, K = M_link.shape
+    P = v.shape[0]
+    M = M_link.permute(1, 3, 0, 2).reshape(L, K, B * 3)  # (L, K, B * 3), one small copy
+    if not (torch.is_grad_enabled() and (M_link.requires_grad or v.requires_grad)):
+        out = M_link.new_empty(P, B * 3)  # (P, B * 3)
         for link, start, stop in link_slices:
-            torch.mm(M_link[:, link].reshape(B * 3, K), v_t[:, start:stop], out=out[:, start:stop])
-        return out.view(B, 3, P).transpose(1, 2)  # (B, P, 3)
-    parts = [
-        (M_link[:, link].reshape(B * 3, K) @ v_t[:, start:stop]).view(B, 3, stop - start)
-        for link, start, stop in link_slices
-    ]  # (B, 3, P_l) each
-    return torch.cat(parts, dim=2).transpose(1, 2)  # (B, P, 3)
+            torch.mm(v[start:stop], M[link], out=out[start:stop])
+    else:
+        out = torch.cat([v[start:stop] @ M[link] for link, start, stop in link_slices], dim=0)
+    return out.view(P, B, 3).transpose(0, 1)  # (B, P, 3)
 
 
 def rotate_on_links_grouped(
     T_frame_link: torch.Tensor, v_link: torch.Tensor, link_slices: tuple[tuple[int, int, int], ...]
 ) -> torch.Tensor:
     """Directions version of :func:`points_on_links_grouped`: (B, L, 4, 4), (P, 3) -> (B, P, 3)."""
-    return _grouped_transform(T_frame_link[..., :3, :3], v_link.T, link_slices)
+    return _grouped_transform(T_frame_link[..., :3, :3], v_link, link_slices)

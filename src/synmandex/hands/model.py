@@ -27,6 +27,7 @@ import torch
 from synmandex.config import Config
 from synmandex.errors import ConfigError, DescriptionError, ShapeError, SynmandexError
 from synmandex.hands import collision as col
+from synmandex.hands import fused
 from synmandex.hands.collision import farthest_point_indices as farthest_point_indices_np
 from synmandex.hands.description import KinematicTree, parse_mjcf, parse_urdf
 from synmandex.hands.fitting import union_surface_points
@@ -34,9 +35,12 @@ from synmandex.hands.kinematics import (
     KinematicBuffers,
     build_kinematic_buffers,
     forward_kinematics,
+    forward_kinematics_soa,
     points_on_links,
     points_on_links_grouped,
+    points_on_links_soa,
     rotate_on_links_grouped,
+    soa_to_matrices,
 )
 from synmandex.hands.spec import HandSpec, load_hand_spec
 
@@ -64,6 +68,10 @@ class HandConfig(Config):
     own distance (only pairs between one and three margins apart at their closest sample: the
     rest are decided by the samples); ``pair_samples = 0`` keeps every pair of non-adjacent
     links.
+    ``kernels = "auto"`` runs the self-collision query on CPU tensors through the fused numba
+    kernels of :mod:`synmandex.hands.fused` (forward and backward; same values as the torch
+    path up to float rounding, ~15x faster at B = 1024), other devices through torch;
+    ``"torch"`` always uses the eager torch kernels.
     ``compile = True`` runs the self-collision query and the FK through ``torch.compile``
     (opt-in: needs a C++ compiler, compiles on first use, minutes on a small machine; same
     values as the eager path up to float rounding): without autograd the whole query (capsule
@@ -76,8 +84,11 @@ class HandConfig(Config):
     pair_samples: int = 2048
     pair_margin: float = 0.01
     compile: bool = False
+    kernels: Literal["auto", "torch"] = "auto"
 
     def __post_init__(self) -> None:
+        if self.kernels not in ("auto", "torch"):
+            raise ConfigError(f"kernels must be 'auto' or 'torch', got kernels={self.kernels!r}")
         if not (isinstance(self.pair_samples, int) and self.pair_samples >= 0):
             raise ConfigError(f"pair_samples must be an integer >= 0, got pair_samples={self.pair_samples!r}")
         if not (isinstance(self.pair_margin, int | float) and self.pair_margin > 0):
@@ -141,6 +152,7 @@ class _Buffers(NamedTuple):
     pair_j: torch.Tensor  # (Pp,) long
     pair_gather: torch.Tensor  # (pairs, maxM) long into cat([d, inf])
     pair_r: torch.Tensor  # (Pp,) r_i + r_j
+    pair_link: torch.Tensor  # (Pp,) long, row of pair_gather holding each capsule pair
     lower: torch.Tensor  # (J,)
     upper: torch.Tensor  # (J,)
 
@@ -353,6 +365,9 @@ class HandModel:
         gather_arr = np.array([g + [pad] * (width - len(g)) for g in gather], dtype=np.int64).reshape(
             -1, width
         )
+        pair_link = np.zeros(len(pi), dtype=np.int64)  # the link pair (row) of each capsule pair
+        for row, g in enumerate(gather):
+            pair_link[g] = row
         # capsule endpoints sorted by link for the grouped transform (a of every capsule, then b)
         ends_h = np.concatenate([np.c_[a, np.ones(len(r))], np.c_[b - a, np.zeros(len(r))]])  # (2C, 4)
         cap_ends, _, _, self._cap_slices, ends_order = _sort_by_link(
@@ -379,6 +394,7 @@ class HandModel:
             torch.as_tensor(np.array(pj, dtype=np.int64)),
             torch.as_tensor(gather_arr),
             torch.as_tensor(r[np.array(pi, dtype=np.int64)] + r[np.array(pj, dtype=np.int64)], dtype=f64),
+            torch.as_tensor(pair_link),
             self.lower.clone(),
             self.upper.clone(),
         )
@@ -558,6 +574,15 @@ class HandModel:
         grad = torch.is_grad_enabled() and any(x is not None and x.requires_grad for x in xs)
         return self.config.compile and not grad
 
+    def _fused(self, x: torch.Tensor) -> bool:
+        """Whether a query on ``x`` runs the fused numba kernels (``config.kernels``, CPU)."""
+        return (
+            self.config.kernels == "auto"
+            and x.device.type == "cpu"
+            and x.dtype in (torch.float32, torch.float64)
+            and fused.available()
+        )
+
     # ------------------------------------------------------------------ properties
     @property
     def num_joints(self) -> int:
@@ -652,12 +677,13 @@ class HandModel:
                 tuple(T_world_wrist.shape) if isinstance(T_world_wrist, torch.Tensor) else type(T_world_wrist)
             )
             raise ShapeError(f"T_world_wrist must have shape ({q.shape[0]}, 4, 4), got {shape}")
-        fk_fn = forward_kinematics
         if self._compiled_inference(q, T_world_wrist):
             fk_fn = col.compiled_kernel("forward_kinematics", forward_kinematics)
-        T = fk_fn(q, b.kin, T_world_wrist)  # (B, L, 4, 4) in the world (or wrist) frame
-        kp = points_on_links(T, b.kp_link, b.kp_offset)  # (B, N, 3)
-        return HandFK(T, kp)
+            T = fk_fn(q, b.kin, T_world_wrist)  # (B, L, 4, 4) in the world (or wrist) frame
+            return HandFK(T, points_on_links(T, b.kp_link, b.kp_offset))
+        T_soa = forward_kinematics_soa(q, b.kin, T_world_wrist)  # (L, 3, 4, B)
+        kp = points_on_links_soa(T_soa, b.kp_link, b.kp_offset)  # (B, N, 3)
+        return HandFK(soa_to_matrices(T_soa), kp)  # (B, L, 4, 4) in the world (or wrist) frame
 
     def sample_q(
         self, n: int, generator: torch.Generator | None = None, dtype: torch.dtype = torch.float64
@@ -740,6 +766,10 @@ class HandModel:
             )
             return out  # (B, pairs)
         a, ax = self._capsule_axes(fk)  # (C, 3, B)
+        if self._fused(fk.T_world_link):
+            pairs = b.pair_gather.shape[0]
+            d_link = fused.self_collision_min(a, ax, b.pair_i, b.pair_j, b.pair_r, b.pair_link, pairs)
+            return d_link.T  # (B, pairs)
         n = col.capsule_pair_distance_soa(a, ax, a, ax, b.pair_i, b.pair_j, self.config.compile)  # (Pp, B)
         d = n - b.pair_r[:, None]  # (Pp, B) signed distances
         pairs, width = b.pair_gather.shape
