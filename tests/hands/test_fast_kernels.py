@@ -137,7 +137,7 @@ def test_buffers_cached_in_inference_mode_still_differentiate(gen: torch.Generat
 
 
 def test_grouped_transform_same_with_and_without_autograd(gen: torch.Generator) -> None:
-    """The no-grad path (GEMMs into one output) equals the autograd path (concatenation)."""
+    """Surface points are the same with and without autograd (the same in-place GEMMs)."""
     hand = get_hand("xhand_left")
     q = hand.sample_q(5, gen)
     with torch.no_grad():
@@ -231,3 +231,21 @@ def test_compiled_hand_queries_match_eager(gen: torch.Generator) -> None:
         torch.testing.assert_close(fk_c.T_world_link, fk_e.T_world_link, atol=1e-6, rtol=0)
         sc_e, sc_c = eager.self_collision_distance(fk_e), compiled.self_collision_distance(fk_c)
         torch.testing.assert_close(sc_c, sc_e, atol=1e-6, rtol=0)
+
+
+def test_grouped_points_match_reference_and_finite_differences(gen: torch.Generator) -> None:
+    """points_on_links_grouped / rotate_on_links_grouped equal the per-point reference, and the
+    hand-written backward (one GEMM per link) passes gradcheck in the poses and the points."""
+    from synmandex.hands.kinematics import points_on_links_grouped, rotate_on_links, rotate_on_links_grouped
+
+    B, L = 3, 4
+    T = torch.eye(4, dtype=torch.float64).repeat(B, L, 1, 1)
+    T[..., :3, :] += 0.3 * torch.randn(B, L, 3, 4, generator=gen, dtype=torch.float64)
+    slices = ((2, 0, 3), (0, 3, 4), (3, 4, 7))  # link 1 has no points
+    link = torch.tensor([2, 2, 2, 0, 3, 3, 3])
+    p = torch.randn(7, 3, generator=gen, dtype=torch.float64)
+    torch.testing.assert_close(points_on_links_grouped(T, p, slices), points_on_links(T, link, p))
+    torch.testing.assert_close(rotate_on_links_grouped(T, p, slices), rotate_on_links(T, link, p))
+    Tg, pg = T.clone().requires_grad_(True), p.clone().requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda T_, p_: points_on_links_grouped(T_, p_, slices), (Tg, pg))
+    assert torch.autograd.gradcheck(lambda T_, p_: rotate_on_links_grouped(T_, p_, slices), (Tg, pg))

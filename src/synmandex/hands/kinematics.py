@@ -9,7 +9,7 @@ matmul per tree depth). Everything is differentiable and keeps ``q``'s device an
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -328,19 +328,42 @@ def _grouped_transform(
 
     The link matrices are laid out once as ``(L, K, B * 3)``, so each link's product
     ``v[start:stop] (P_l, K) @ M (K, B * 3)`` fills whole contiguous rows of one point-major
-    ``(P, B * 3)`` output: without autograd the GEMMs write straight into it (no
-    concatenation copy, no strided output); with autograd the per-link rows are concatenated.
+    ``(P, B * 3)`` output, written in place by the GEMMs (:class:`_GroupedRows`; its backward
+    is one GEMM per link too, no concatenation or slice copies).
     """
     B, L, _, K = M_link.shape
     P = v.shape[0]
     M = M_link.permute(1, 3, 0, 2).reshape(L, K, B * 3)  # (L, K, B * 3), one small copy
-    if not (torch.is_grad_enabled() and (M_link.requires_grad or v.requires_grad)):
-        out = M_link.new_empty(P, B * 3)  # (P, B * 3)
+    out: torch.Tensor = _GroupedRows.apply(M, v, link_slices)  # type: ignore[no-untyped-call]
+    return out.view(P, B, 3).transpose(0, 1)  # (B, P, 3)
+
+
+class _GroupedRows(torch.autograd.Function):
+    """``out[start:stop] = v[start:stop] @ M[link]`` for every link slice: (L, K, N), (P, K) -> (P, N)."""
+
+    @staticmethod
+    def forward(ctx: Any, *args: Any) -> torch.Tensor:
+        M, v, link_slices = args
+        out: torch.Tensor = M.new_empty(v.shape[0], M.shape[2])  # (P, N); every row in one slice
         for link, start, stop in link_slices:
             torch.mm(v[start:stop], M[link], out=out[start:stop])
-    else:
-        out = torch.cat([v[start:stop] @ M[link] for link, start, stop in link_slices], dim=0)
-    return out.view(P, B, 3).transpose(0, 1)  # (B, P, 3)
+        ctx.save_for_backward(M, v)
+        ctx.link_slices = link_slices
+        return out
+
+    @staticmethod
+    def backward(ctx: Any, *grads: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        (g,) = grads  # (P, N)
+        M, v = ctx.saved_tensors
+        g = g.contiguous()
+        g_M = torch.zeros_like(M) if ctx.needs_input_grad[0] else None  # (L, K, N)
+        g_v = torch.zeros_like(v) if ctx.needs_input_grad[1] else None  # (P, K)
+        for link, start, stop in ctx.link_slices:
+            if g_M is not None:
+                g_M[link].addmm_(v[start:stop].T, g[start:stop])
+            if g_v is not None:
+                torch.mm(g[start:stop], M[link].T, out=g_v[start:stop])
+        return g_M, g_v, None
 
 
 def rotate_on_links_grouped(
