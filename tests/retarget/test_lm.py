@@ -75,7 +75,7 @@ def test_gradient_matches_autograd(xhand: HandModel, gen: torch.Generator) -> No
 def _self_min_active(pb, st) -> torch.Tensor:  # type: ignore[no-untyped-def]
     from synmandex.retarget.solve import _self_residual
 
-    res, _ = _self_residual(pb, st.T, None)
+    res = _self_residual(pb, st.self_d)
     return (res > 0).sum()
 
 

@@ -165,7 +165,7 @@ def point_jacobian(
     ax, ay, az = a.unbind(-1)  # (B, J)
     zero = torch.zeros_like(ax)
     a_hat = torch.stack([zero, -az, ay, az, zero, -ax, -ay, ax, zero], -1)  # (B, J, 9) rows of [a]_x
-    col = torch.bmm(a_hat.view(B, 3 * J, 3), points).view(B, J, 3, -1)  # (B, J, 3, P)
+    col = torch.bmm(a_hat.view(B, 3 * J, 3), points.contiguous()).view(B, J, 3, -1)  # (B, J, 3, P)
     col.sub_(torch.linalg.cross(a, o, dim=-1)[..., None])
     if not bool(revolute.all()):
         col = torch.where(revolute[None, :, None, None], col, a[..., None].expand_as(col))

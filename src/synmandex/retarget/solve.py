@@ -38,7 +38,7 @@ import torch
 
 from synmandex.config import Config, require_in_range, require_non_negative, require_positive
 from synmandex.errors import ConfigError
-from synmandex.geometry import make_transform, so3_exp
+from synmandex.geometry import make_transform
 from synmandex.hands.model import HandModel
 from synmandex.human.keypoints import check_keypoints
 from synmandex.retarget.correspondence import (
@@ -71,7 +71,7 @@ class RetargetConfig(Config):
     """Settings of :func:`retarget_keypoints` (defaults documented in docs/retarget.md)."""
 
     iterations: int = 6
-    self_iterations: int = 6
+    self_iterations: int = 4
     damping: float = 1e-3
     self_damping: float = 0.1
     tolerance: float = 1e-4
@@ -79,8 +79,8 @@ class RetargetConfig(Config):
     lambda_self: float = 10000.0
     self_margin_m: float = 0.002
     self_near_m: float = 0.01
-    self_pairs: int = 8
-    self_passes: int = 3
+    self_pairs: int = 16
+    self_passes: int = 1
     lambda_pinch: float = 1000.0
     pinch_human_m: float = 0.02
     pinch_robot_m: float = 0.015
@@ -133,6 +133,8 @@ class RetargetResult:
         fingertip_err_m: (N,) mean fingertip distance between the two, metres.
         self_distance_m: (N,) smallest capsule-pair distance of ``q`` (negative: collision).
         self_distance_open_m: (N,) the same for ``q_open``.
+        opened: (N,) bool, frames that still self-collided after the self-collision passes
+            and whose ``q`` was opened toward the open hand until free (:func:`_open_until_free`).
         seconds: wall time of the retargeting (scaling, GeoRT seed, eq. ``retarget`` with its
             self-collision passes, relaxation); the diagnostics below are not included.
         cpu_seconds: process CPU time of the same span.
@@ -151,6 +153,7 @@ class RetargetResult:
     fingertip_err_m: torch.Tensor
     self_distance_m: torch.Tensor
     self_distance_open_m: torch.Tensor
+    opened: torch.Tensor
     seconds: float
     cpu_seconds: float = 0.0
     seconds_diagnostics: float = 0.0
@@ -237,11 +240,24 @@ class _Problem(NamedTuple):
 
 
 class _State(NamedTuple):
-    """One evaluated iterate: posed links, matched keypoints and the cost."""
+    """One evaluated iterate: posed links, matched keypoints, the cost and, when the
+    self-collision term is on, each frame's closest capsule pairs (reused by the next step's
+    normal equations instead of measuring every pair again)."""
 
     T: torch.Tensor  # (L, 3, 4, B) link poses (affine top rows)
     x: torch.Tensor  # (M, 3, B) matched robot keypoints, m
     cost: torch.Tensor  # (B,)
+    self_d: torch.Tensor | None = None  # (K, B) distances of the K closest pairs, m
+    self_k: torch.Tensor | None = None  # (K, B) long, their rows in ``_Problem.pairs``
+
+    def where(self, ok: torch.Tensor, other: _State) -> _State:
+        """Frame by frame ``self`` where ``ok (B,)``, else ``other``."""
+        T = torch.where(ok, self.T, other.T)
+        x, cost = torch.where(ok, self.x, other.x), torch.where(ok, self.cost, other.cost)
+        if self.self_d is None or other.self_d is None or self.self_k is None or other.self_k is None:
+            return _State(T, x, cost)
+        d_k, k = torch.where(ok, self.self_d, other.self_d), torch.where(ok, self.self_k, other.self_k)
+        return _State(T, x, cost, d_k, k)
 
 
 def _pinch_residual(pb: _Problem, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -260,45 +276,53 @@ def _self_distances(pb: _Problem, T: torch.Tensor) -> torch.Tensor:
     return pair_distance(a, d, pb.pairs, pb.buf.capsule_radius)
 
 
-def _self_residual(
-    pb: _Problem, T: torch.Tensor, axes: tuple[torch.Tensor, torch.Tensor] | None
-) -> tuple[torch.Tensor, torch.Tensor | None]:
-    """Self-collision residuals ``sqrt(lambda_self) max(0, margin - d)`` (cm) of each frame's
-    ``self_pairs`` closest capsule pairs (K, B) and, given the joint ``axes`` (a, o), each
-    (B, J, 3), their joint Jacobian (B, J, K).
+def _self_closest(pb: _Problem, T: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Each frame's ``self_pairs`` closest capsule pairs at the link poses ``T``: their signed
+    distances (K, B) and rows in ``pb.pairs`` (K, B) long."""
+    dist = _self_distances(pb, T)  # (P, B)
+    return torch.topk(dist, min(pb.cfg.self_pairs, dist.shape[0]), dim=0, largest=False)
+
+
+def _self_residual(pb: _Problem, d_k: torch.Tensor) -> torch.Tensor:
+    """Self-collision residuals ``sqrt(lambda_self) max(0, margin - d)`` (cm), (K, B), of the
+    closest-pair distances ``d_k`` (:func:`_self_closest`)."""
+    cfg = pb.cfg
+    res: torch.Tensor = (cfg.self_margin_m - d_k).clamp_min(0.0) * (cfg.lambda_self**0.5 * 100.0)
+    return res
+
+
+def _self_jacobian(
+    pb: _Problem, T: torch.Tensor, d_k: torch.Tensor, k: torch.Tensor, axes: tuple[torch.Tensor, torch.Tensor]
+) -> torch.Tensor:
+    """Joint Jacobian (B, J, K) of :func:`_self_residual` at the link poses ``T`` for the pairs
+    ``k`` (K, B) with distances ``d_k``, given the joint ``axes`` (a, o), each (B, J, 3).
 
     ``d = |c_i - c_j| - r_i - r_j`` from the segments' closest points ``c``; with the closest
     points held on their links (envelope theorem) ``dd/dq = n^T (dc_i/dq - dc_j/dq)``, ``n``
-    the unit vector from ``c_j`` to ``c_i``; the wrist pose does not move ``d``.
+    the unit vector from ``c_j`` to ``c_i``; the wrist pose does not move ``d``. Only the
+    pairs' own capsules are posed, and both closest points go through one
+    :func:`point_jacobian`.
     """
     buf, pr, cfg = pb.buf, pb.pairs, pb.cfg
-    a, d = capsule_axes(T, buf)  # (C, 3, B)
-    dist = pair_distance(a, d, pr, buf.capsule_radius)  # (P, B)
-    d_k, k = torch.topk(dist, min(cfg.self_pairs, dist.shape[0]), dim=0, largest=False)  # (K, B)
-    sl = cfg.lambda_self**0.5 * 100.0
-    active = (d_k < cfg.self_margin_m).to(d_k.dtype)  # (K, B)
-    res = sl * active * (cfg.self_margin_m - d_k)  # (K, B) cm
-    if axes is None:
-        return res, None
     K, B = k.shape
-    ci_idx, cj_idx = pr.i[k], pr.j[k]  # (K, B) capsule indices
-
-    def take(v: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
-        return torch.gather(v, 0, idx[:, None].expand(K, 3, B))  # (K, 3, B)
-
-    a_i, a_j = take(a, ci_idx), take(a, cj_idx)
-    c_i, c_j = segment_closest_points(a_i, a_i + take(d, ci_idx), a_j, a_j + take(d, cj_idx), dim=-2)
+    caps = torch.cat([pr.i[k], pr.j[k]])  # (2K, B) capsule indices, i rows then j rows
+    links = buf.capsule_link[caps]  # (2K, B)
+    Tl = T.gather(0, links[:, None, None].expand(-1, 3, 4, B))  # (2K, 3, 4, B)
+    ca, cd = buf.capsule_a[caps].permute(0, 2, 1), buf.capsule_d[caps].permute(0, 2, 1)  # (2K, 3, B)
+    R = Tl[:, :, :3]  # (2K, 3, 3, B)
+    a = (R * ca[:, None]).sum(2) + Tl[:, :, 3]  # (2K, 3, B)
+    d = (R * cd[:, None]).sum(2)
+    c_i, c_j = segment_closest_points(a[:K], a[:K] + d[:K], a[K:], a[K:] + d[K:], dim=-2)  # (K, 3, B)
     gap = c_i - c_j  # (K, 3, B)
-    n = (gap / gap.square().sum(1, keepdim=True).sqrt().clamp_min(1e-9)).permute(2, 1, 0)  # (B, 3, K)
+    n = gap / gap.square().sum(1, keepdim=True).sqrt().clamp_min(1e-9)  # (K, 3, B)
     below = buf.below.to(d_k.dtype)  # (J, L)
-    mask_i = below[:, pr.link_i[k].T].permute(1, 0, 2)  # (B, J, K)
-    mask_j = below[:, pr.link_j[k].T].permute(1, 0, 2)
-    J_i = point_jacobian(
-        c_i.permute(2, 1, 0).contiguous(), mask_i[:, :, None], *axes, buf.revolute
-    )  # (B, J, 3, K)
-    J_j = point_jacobian(c_j.permute(2, 1, 0).contiguous(), mask_j[:, :, None], *axes, buf.revolute)
-    dd = (n[:, None] * (J_i - J_j)).sum(2)  # (B, J, K)
-    return res, -sl * active.T[:, None] * dd
+    mask = below[:, links.T].permute(1, 0, 2)  # (B, J, 2K)
+    sgn_n = torch.cat([n, -n]).permute(2, 1, 0)  # (B, 3, 2K)
+    Jc = point_jacobian(torch.cat([c_i, c_j]).permute(2, 1, 0), mask[:, :, None], *axes, buf.revolute)
+    dd = (sgn_n[:, None] * Jc).sum(2)  # (B, J, 2K)
+    active = (d_k < cfg.self_margin_m).to(d_k.dtype).T  # (B, K)
+    jac: torch.Tensor = (dd[..., :K] + dd[..., K:]) * active[:, None] * (-(cfg.lambda_self**0.5) * 100.0)
+    return jac
 
 
 def _evaluate(pb: _Problem, theta: torch.Tensor, R: torch.Tensor, t: torch.Tensor, use_self: bool) -> _State:
@@ -311,9 +335,10 @@ def _evaluate(pb: _Problem, theta: torch.Tensor, R: torch.Tensor, t: torch.Tenso
     cost = cost + pb.cfg.lambda_psi * (theta - pb.theta0).square().sum(-1)
     if pb.cfg.lambda_pinch > 0:
         cost = cost + _pinch_residual(pb, x)[0].square().sum(0)
-    if use_self:
-        cost = cost + _self_residual(pb, T, None)[0].square().sum(0)
-    return _State(T, x, cost)
+    if not use_self:
+        return _State(T, x, cost)
+    d_k, k = _self_closest(pb, T)
+    return _State(T, x, cost + _self_residual(pb, d_k).square().sum(0), d_k, k)
 
 
 def _normal_equations(
@@ -340,10 +365,10 @@ def _normal_equations(
         r_p, n_p, act_p = _pinch_residual(pb, st.x)  # (S, B), (S, 3, B), (S, B)
         r_parts.append(r_p.T)
     if use_self:
-        r_s, J_s = _self_residual(pb, st.T, (a, o))  # (K, B), (B, J, K)
-        assert J_s is not None
-        r_parts.append(r_s.T)
-        j_parts.append(J_s)
+        if st.self_d is None or st.self_k is None:
+            raise ValueError("the state was evaluated without the self-collision term")
+        r_parts.append(_self_residual(pb, st.self_d).T)  # (B, K)
+        j_parts.append(_self_jacobian(pb, st.T, st.self_d, st.self_k, (a, o)))  # (B, J, K)
     R = 3 * M + sum(p.shape[1] for p in r_parts)
     buf = x.new_zeros(B, D + 1, R)  # [A^T; r^T]
     kp = buf[:, :, : 3 * M].view(B, D + 1, 3, M)
@@ -360,13 +385,20 @@ def _normal_equations(
     kp[:, D] = ((st.x * 100.0 - pb.target_cm) * pb.sw[:, None, None]).permute(2, 1, 0)  # (B, 3, M) cm
     col = 3 * M
     if pb.cfg.lambda_pinch > 0:
-        # d|x_i - x_j| / dq = n^T (J_i - J_j); J_q rows carry 100 sqrt(w): undo that weight
-        sw_i = (100.0 * pb.sw[pb.pinch_i])[None, None, None]  # (1, 1, 1, S)
-        sw_j = (100.0 * pb.sw[pb.pinch_j])[None, None, None]
-        dJ = J_q.index_select(3, pb.pinch_i) / sw_i - J_q.index_select(3, pb.pinch_j) / sw_j  # (B, J, 3, S)
-        S = dJ.shape[3]
-        dJ = (n_p.permute(2, 1, 0)[:, None] * dJ).sum(2)  # (B, J, S)
-        buf[:, :J, col : col + S] = pb.cfg.lambda_pinch**0.5 * 100.0 * act_p.T[:, None] * dJ
+        # d|x_i - x_j| / dq = n^T (J_i - J_j) on the frames with an active pinch residual (few:
+        # the others' rows stay 0); J_q rows carry 100 sqrt(w): undo that weight
+        S = pb.pinch_i.shape[0]
+        rows = torch.nonzero(act_p.any(0)).flatten()  # (Bp,)
+        if rows.numel() > 0:
+            J_p = J_q.index_select(0, rows)  # (Bp, J, 3, M)
+            sw_i = (100.0 * pb.sw[pb.pinch_i])[None, None, None]  # (1, 1, 1, S)
+            sw_j = (100.0 * pb.sw[pb.pinch_j])[None, None, None]
+            dJ = (
+                J_p.index_select(3, pb.pinch_i) / sw_i - J_p.index_select(3, pb.pinch_j) / sw_j
+            )  # (Bp, J, 3, S)
+            dJ = (n_p.index_select(2, rows).permute(2, 1, 0)[:, None] * dJ).sum(2)  # (Bp, J, S)
+            w_p = pb.cfg.lambda_pinch**0.5 * 100.0 * act_p.index_select(1, rows).T[:, None]  # (Bp, 1, S)
+            buf[:, :J, col : col + S].index_copy_(0, rows, w_p * dJ)
         buf[:, D, col : col + S] = r_parts[0]
         col += S
     if use_self:
@@ -378,6 +410,24 @@ def _normal_equations(
     H.diagonal(dim1=1, dim2=2)[:, :J] += pb.cfg.lambda_psi
     g[:, :J] += pb.cfg.lambda_psi * (theta - pb.theta0)
     return H, g
+
+
+def _rotation_step(omega: torch.Tensor) -> torch.Tensor:
+    """``exp(omega)`` (B, 3, 3) for the LM's small wrist increments ``omega (B, 3)``: Rodrigues
+    ``I + sin t / t K + (1 - cos t) / t^2 K^2`` with ``1 - cos t = 2 sin^2(t / 2)`` (no
+    cancellation in float32) and ``sin t / t -> 1`` at ``t = 0``; the same values as
+    :func:`synmandex.geometry.so3_exp` in a tenth of its tensor operations."""
+    t = omega.square().sum(-1).sqrt()  # (B,)
+    safe = t.clamp_min(1e-12)
+    a = torch.where(t > 1e-6, torch.sin(safe) / safe, 1.0)
+    h = torch.where(t > 1e-6, torch.sin(0.5 * safe) / safe, 0.5)
+    b = 2.0 * h.square()
+    wx, wy, wz = omega.unbind(-1)
+    zero = torch.zeros_like(wx)
+    K = torch.stack([zero, -wz, wy, wz, zero, -wx, -wy, wx, zero], -1).view(-1, 3, 3)
+    out = K @ K * b[:, None, None] + K * a[:, None, None]
+    out.diagonal(dim1=1, dim2=2).add_(1.0)
+    return out
 
 
 def _lm(
@@ -414,14 +464,12 @@ def _lm(
         delta = -torch.cholesky_solve(g[..., None], L).squeeze(-1)  # (B, D)
         delta = torch.where((info == 0)[:, None], delta, torch.zeros_like(delta))
         theta_new = torch.maximum(torch.minimum(theta + delta[:, :J], pb.upper), pb.lower)
-        R_new = so3_exp(delta[:, J : J + 3]) @ R
+        R_new = _rotation_step(delta[:, J : J + 3]) @ R
         t_new = t + delta[:, J + 3 :]
         new = _evaluate(pb, theta_new, R_new, t_new, use_self)
         ok = (new.cost < st.cost) & (info == 0)  # (B,)
         gain = (st.cost - new.cost) / st.cost.clamp_min(1e-12)  # (B,)
-        st = _State(
-            torch.where(ok, new.T, st.T), torch.where(ok, new.x, st.x), torch.where(ok, new.cost, st.cost)
-        )
+        st = new.where(ok, st)
         theta = torch.where(ok[:, None], theta_new, theta)
         R = torch.where(ok[:, None, None], R_new, R)
         t = torch.where(ok[:, None], t_new, t)
@@ -451,6 +499,33 @@ def _relax_collision_free(pb: _Problem, hand: HandModel, q: torch.Tensor, amount
         out[rows[take]] = q_a[take]
         todo[rows[take]] = False
     return out
+
+
+#: Fractions of the way to the open hand tried, smallest first, on frames that still
+#: self-collide after the self-collision passes (:func:`_open_until_free`).
+OPEN_LADDER = (0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0)
+
+
+def _open_until_free(pb: _Problem, hand: HandModel, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Open the hands ``q (n, J)`` that still self-collide (over the solver's pairs) just
+    enough to be free: the first rung that clears a frame among :func:`relax_open` by each
+    :data:`OPEN_LADDER` fraction (closing joints only), then ``q + a (q_open - q)`` on every
+    joint by each fraction (the last rung is ``q_open`` itself). All rungs are checked in one
+    batch. A frame that no rung clears keeps ``q``. Returns ``(q', opened (n,) bool)``."""
+    n, J = q.shape
+    amounts = q.new_tensor(OPEN_LADDER)  # (A,)
+    closing = (hand.closing_direction != 0).to(q.dtype).to(q.device)  # (J,)
+    q_open = hand.q_open.to(q.dtype).to(q.device)
+    step = (q_open - q)[None] * amounts[:, None, None]  # (A, n, J)
+    q_a = torch.cat([q[None] + closing * step, q[None] + step])  # (2A, n, J)
+    A2 = q_a.shape[0]
+    eye = torch.eye(3, dtype=q.dtype, device=q.device).expand(A2 * n, 3, 3)
+    T = link_poses(pb.buf, q_a.reshape(A2 * n, J), eye, q.new_zeros(A2 * n, 3))
+    free = (_self_distances(pb, T).amin(0) >= 0).view(A2, n)  # (2A, n)
+    opened = free.any(0)  # (n,)
+    first = free.to(torch.int8).argmax(0)  # (n,) first freeing rung (0 where none)
+    out = torch.where(opened[:, None], q_a[first, torch.arange(n, device=q.device)], q)
+    return out, opened
 
 
 def _build_problem(
@@ -552,6 +627,10 @@ def retarget_keypoints(
             theta[rows], R[rows], t[rows] = th_r, R_r, t_r
             T_all = T_all.index_copy(3, rows, st_r.T)
             self_d[rows] = _self_distances(pb.rows(rows), st_r.T).amin(0)
+        opened = torch.zeros(N, dtype=torch.bool, device=dev)
+        rows = torch.nonzero(self_d < 0).flatten()
+        if cfg.lambda_self > 0 and rows.numel() > 0:  # what the passes left: open those hands
+            theta[rows], opened[rows] = _open_until_free(pb, hand, theta[rows])
         q_open = _relax_collision_free(pb, hand, theta, cfg.relax)
         T = make_transform(R, t)
     seconds, cpu_seconds = time.perf_counter() - t_start, time.process_time() - c_start
@@ -572,6 +651,7 @@ def retarget_keypoints(
         fingertip_err_m=tip_err,
         self_distance_m=self_d,
         self_distance_open_m=self_d_open,
+        opened=opened,
         seconds=seconds,
         cpu_seconds=cpu_seconds,
         seconds_diagnostics=time.perf_counter() - t_start - seconds,
