@@ -19,7 +19,9 @@ For each frame of human keypoints ``X_H`` (N, 21, 3), in any frame ``input``:
    an active set, early stop): first ``iterations`` steps without ``L_self`` on every frame,
    then up to ``self_passes`` rounds of ``self_iterations`` steps with it on the frames
    whose smallest capsule-pair distance is below 0 (most frames never need it, and it is the
-   costly term), over the capsule pairs near those frames. An extra
+   costly term), over the capsule pairs near those frames; a frame still overlapping after
+   them is opened toward the open hand just enough to be free (:func:`_open_until_free`,
+   flagged in ``RetargetResult.opened``). An extra
    pinch term (not in the paper's eq. ``retarget``; GeoRT's pinch criterion) adds
    ``lambda_pinch max(0, |r_i - r_j| - pinch_robot_m)^2`` for every thumb-finger pair whose
    human fingertips are closer than ``pinch_human_m``.
@@ -412,20 +414,26 @@ def _normal_equations(
     return H, g
 
 
+#: ``hat(w) = (w @ _HAT).view(3, 3)``: the so(3) generators, one row per component of ``w``.
+_HAT = torch.tensor(
+    [[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]],
+    dtype=torch.float64,
+)
+
+
 def _rotation_step(omega: torch.Tensor) -> torch.Tensor:
-    """``exp(omega)`` (B, 3, 3) for the LM's small wrist increments ``omega (B, 3)``: Rodrigues
+    """``exp(omega)`` (B, 3, 3) for the LM's wrist increments ``omega (B, 3)``: Rodrigues
     ``I + sin t / t K + (1 - cos t) / t^2 K^2`` with ``1 - cos t = 2 sin^2(t / 2)`` (no
-    cancellation in float32) and ``sin t / t -> 1`` at ``t = 0``; the same values as
-    :func:`synmandex.geometry.so3_exp` in a tenth of its tensor operations."""
-    t = omega.square().sum(-1).sqrt()  # (B,)
+    cancellation in float32) and ``sin t / t -> 1`` at ``t = 0``; ``K = hat(omega)`` from one
+    small matmul. The values of :func:`synmandex.geometry.so3_exp` in fewer tensor operations."""
+    B = omega.shape[0]
+    t = omega.square().sum(-1, keepdim=True).sqrt()  # (B, 1)
     safe = t.clamp_min(1e-12)
-    a = torch.where(t > 1e-6, torch.sin(safe) / safe, 1.0)
-    h = torch.where(t > 1e-6, torch.sin(0.5 * safe) / safe, 0.5)
-    b = 2.0 * h.square()
-    wx, wy, wz = omega.unbind(-1)
-    zero = torch.zeros_like(wx)
-    K = torch.stack([zero, -wz, wy, wz, zero, -wx, -wy, wx, zero], -1).view(-1, 3, 3)
-    out = K @ K * b[:, None, None] + K * a[:, None, None]
+    small = t <= 1e-6
+    a = torch.where(small, 1.0, torch.sin(safe) / safe)[..., None]  # (B, 1, 1)
+    b = torch.where(small, 0.5, 2.0 * (torch.sin(0.5 * safe) / safe).square())[..., None]
+    K = (omega @ _HAT.to(omega.dtype)).view(B, 3, 3)
+    out = torch.baddbmm(K * a, K, K * b)  # a K + b K^2
     out.diagonal(dim1=1, dim2=2).add_(1.0)
     return out
 
