@@ -172,6 +172,9 @@ class RolloutConfig(Config):
     that above its start at the end, touching a hand (paper eq. lift).
     Arm joints are PD position servos (``arm_kp`` N m/rad, ``arm_kv`` N m s/rad, gravity
     compensated); hand joints use the hands' MuJoCo export gains scaled by ``hand_gain``.
+    ``exclude_apart_pairs`` leaves out of collision detection the hand link pairs that never
+    touch over the joint ranges (:func:`~synmandex.arm.exclusions.apart_link_pairs`; the
+    same trajectories, less collision work).
     """
 
     pregrasp_backoff_m: float = 0.1
@@ -191,8 +194,11 @@ class RolloutConfig(Config):
     hand_gain: float = 2.0
     object_mass_kg: float = 0.1
     friction: float = 1.0
+    exclude_apart_pairs: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.exclude_apart_pairs, bool):
+            raise ConfigError(f"exclude_apart_pairs must be a bool, got {self.exclude_apart_pairs!r}")
         for name in (
             "pregrasp_backoff_m",
             "approach_s",

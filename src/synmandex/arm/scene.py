@@ -14,7 +14,9 @@
 - position servos: ``act_<arm>_<joint>`` for arm joints (``arm_kp``, ``arm_kv``, force range
   the UR5e's 150 / 28 N m) and the hand's own actuators (gains scaled by ``hand_gain``).
 
-Everything collides with everything except a hand's excluded link pairs, a body and its
+Everything collides with everything except a hand's excluded link pairs (those its
+self-collision filter never sees within 1 cm, and with ``exclude_apart_pairs`` those that never
+touch over the joint ranges: :func:`~synmandex.arm.exclusions.apart_link_pairs`), a body and its
 parent (also the base and link 1), and the last three arm bodies with the hand's root (they touch
 at the connector).
 :class:`~synmandex.arm.simulate.ArmScene` (torch-free, re-exported here) compiles it and reads and
@@ -30,6 +32,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from synmandex.arm.config import LayoutConfig, RolloutConfig
+from synmandex.arm.exclusions import apart_link_pairs
 from synmandex.arm.robot import ArmHand
 from synmandex.arm.simulate import OBJECT_BODY, ArmScene
 from synmandex.geometry import matrix_to_quat
@@ -165,6 +168,9 @@ def arm_scene_xml(
             el = hx.find(section)
             for child in [] if el is None else list(el):
                 target.append(child)
+        if cfg.exclude_apart_pairs:
+            for x, y in apart_link_pairs(arm.hand):
+                ET.SubElement(contact, "exclude", body1=x, body2=y)
         # the base is welded to the world, which MuJoCo's parent filter does not cover
         ET.SubElement(contact, "exclude", body1=f"{arm.name}_base", body2=f"{arm.name}_link1")
         for kk in (4, 5, 6):

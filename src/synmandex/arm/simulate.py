@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 OBJECT_BODY = "object"
 PHASES = ("approach", "close", "squeeze", "lift", "hold")
 SETTLE_S = 0.05  # the object settles on the table before the approach begins
+ARM_HIT, TABLE_HIT, HELD = 1, 2, 4  # bits of ArmScene.contact_code
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,6 +133,16 @@ class ArmScene:
         self._object_geom[self.object_geoms] = True
         self._table_geom = np.zeros(m.ngeom, bool)
         self._table_geom[self.table_geom] = True
+        # contact_code: the flags a contact between geoms g1 and g2 raises, at g1 * ngeom + g2
+        arm_g, robot, table = self._arm_geom, self._robot_geom, self._table_geom
+        obj, hand = self._object_geom, self._hand_geom
+        other = table | obj | robot
+        arm_hit = (arm_g[:, None] & other[None]) | (arm_g[None] & other[:, None])
+        table_hit = (robot[:, None] & table[None]) | (robot[None] & table[:, None])
+        held = (hand[:, None] & obj[None]) | (hand[None] & obj[:, None])
+        self._contact_code = (
+            (arm_hit * ARM_HIT | table_hit * TABLE_HIT | held * HELD).astype(np.uint8).ravel()
+        )
         # one gather per control step: every arm's joints, every hand's joints, the object's pose
         self._record = np.concatenate(
             [i.arm_qpos for i in self.index]
@@ -185,24 +196,22 @@ class ArmScene:
         """(7,) ``(x, y, z, qw, qx, qy, qz)`` of the object."""
         return np.array(self.data.qpos[self.object_qpos : self.object_qpos + 7])
 
-    def contact_flags(self) -> tuple[bool, bool, bool]:
-        """Current contacts: (an arm link touches the table, the object or a robot geom, any
-        robot geom touches the table, a hand touches the object). Hand-hand contacts between
-        the two robots are allowed (bimanual grasps may bring fingers together)."""
+    def contact_code(self) -> int:
+        """The current contacts as bits: ``ARM_HIT`` (an arm link touches the table, the object
+        or a robot geom), ``TABLE_HIT`` (a robot geom touches the table), ``HELD`` (a hand
+        touches the object); one table lookup per contact. Hand-hand contacts between the two
+        robots are allowed (bimanual grasps may bring fingers together)."""
         d = self.data
         n = d.ncon
         if n == 0:
-            return False, False, False
+            return 0
         g = d.contact.geom[:n]  # (n, 2)
-        g1, g2 = g[:, 0], g[:, 1]
-        arm1, arm2 = self._arm_geom[g1], self._arm_geom[g2]
-        robot1, robot2 = self._robot_geom[g1], self._robot_geom[g2]
-        table1, table2 = self._table_geom[g1], self._table_geom[g2]
-        obj1, obj2 = self._object_geom[g1], self._object_geom[g2]
-        arm_hit = bool(((arm1 & (table2 | obj2 | robot2)) | (arm2 & (table1 | obj1 | robot1))).any())
-        table_hit = bool(((robot1 & table2) | (robot2 & table1)).any())
-        held = bool(((self._hand_geom[g1] & obj2) | (self._hand_geom[g2] & obj1)).any())
-        return arm_hit, table_hit, held
+        return int(np.bitwise_or.reduce(self._contact_code[g[:, 0] * self.model.ngeom + g[:, 1]]))
+
+    def contact_flags(self) -> tuple[bool, bool, bool]:
+        """:meth:`contact_code` as (arm link hit, robot geom on the table, hand holds the object)."""
+        c = self.contact_code()
+        return bool(c & ARM_HIT), bool(c & TABLE_HIT), bool(c & HELD)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -294,8 +303,8 @@ def execute_keyframes(scene: ArmScene, kf: Keyframes, cfg: RolloutConfig) -> Rol
     ctrl = np.concatenate(blocks)  # (T, nu)
     T = ctrl.shape[0]
     rec = np.empty((T, scene._record.shape[0]))
-    flags = np.zeros((T, 3), bool)
-    m, d, mj_step = scene.model, scene.data, scene._mj.mj_step
+    codes = np.zeros(T, np.uint8)
+    m, d, mj_step, code = scene.model, scene.data, scene._mj.mj_step, scene.contact_code
     ce, rec_idx, zq = cfg.control_every, scene._record, scene.object_qpos
     for k in range(T):
         d.ctrl[:] = ctrl[k]
@@ -303,7 +312,8 @@ def execute_keyframes(scene: ArmScene, kf: Keyframes, cfg: RolloutConfig) -> Rol
         if not math.isfinite(d.qpos[zq]):
             raise SimulationError("the arm simulation diverged (non-finite object state)")
         rec[k] = d.qpos[rec_idx]
-        flags[k] = scene.contact_flags()
+        codes[k] = code()
+    flags = (codes[:, None] & np.array([ARM_HIT, TABLE_HIT, HELD], np.uint8)) != 0  # (T, 3)
     q_arm = rec[:, : 6 * H].reshape(T, H, 6)
     q_hand = rec[:, 6 * H : 6 * H + J * H].reshape(T, H, J)
     obj = rec[:, 6 * H + J * H :]
