@@ -220,11 +220,14 @@ def _segment_points(a: torch.Tensor, b: torch.Tensor, n: int) -> torch.Tensor:
     return a[:, :, None] + t * (b - a)[:, :, None]  # (P, C, n, 3)
 
 
-def _point_jac(z: torch.Tensor, o: torch.Tensor, pts: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+def _point_jac(
+    z: torch.Tensor, o: torch.Tensor, pts: torch.Tensor, mask: torch.Tensor | None
+) -> torch.Tensor:
     """Jacobian of world points in the arm joints: ``z_k x (p - o_k)`` where joint k moves p.
 
     Args:
-        z, o: (P, 6, 3) joint axes and origins (world); pts: (P, M, 3); mask: (M, 6) 0/1.
+        z, o: (P, 6, 3) joint axes and origins (world); pts: (P, M, 3); mask: (M, 6) 0/1, or
+            None where every joint moves every point (the wrist, hand points).
 
     Returns:
         (P, M, 3, 6).
@@ -233,7 +236,7 @@ def _point_jac(z: torch.Tensor, o: torch.Tensor, pts: torch.Tensor, mask: torch.
     zx, zy, zz = (z[:, None, :, i] for i in range(3))  # (P, 1, 6)
     vx, vy, vz = v.unbind(-1)  # (P, M, 6)
     J = torch.stack([zy * vz - zz * vy, zz * vx - zx * vz, zx * vy - zy * vx], dim=2)  # (P, M, 3, 6)
-    return J * mask[None, :, None, :]
+    return J if mask is None else J * mask[None, :, None, :]
 
 
 def _point_jac_z(z: torch.Tensor, o: torch.Tensor, pts: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -268,7 +271,7 @@ def _evaluate(arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig,
         Jtr.add_((Jb.transpose(1, 2) @ r[..., None])[..., 0])  # (P, n)
 
     dp = T[:, :3, 3] - Tt[:, :3, 3]  # (P, 3)
-    add(dp, _point_jac(z, o, T[:, None, :3, 3], ones6)[:, 0])
+    add(dp, _point_jac(z, o, T[:, None, :3, 3], None)[:, 0])
     dR = so3_log(Tt[:, :3, :3] @ T[:, :3, :3].transpose(1, 2))  # (P, 3)
     wr = math.sqrt(cfg.lambda_rot)
     add(wr * dR, -wr * z.transpose(1, 2))
@@ -281,7 +284,7 @@ def _evaluate(arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig,
     N = dk.shape[1]
     if geort:
         wk = math.sqrt(cfg.lambda_kpt / N)
-        Ja = _point_jac(z, o, kp_world, ones6.expand(N, 6)).reshape(P, 3 * N, 6)
+        Ja = _point_jac(z, o, kp_world, None).reshape(P, 3 * N, 6)
         Jh = torch.einsum("pij,pnjk->pnik", T[:, :3, :3], tg.kp_jac).reshape(P, 3 * N, -1)
         add(wk * dk.reshape(P, -1), wk * Ja, wk * Jh)
     wc = math.sqrt(cfg.lambda_coll)
