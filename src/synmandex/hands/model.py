@@ -424,6 +424,9 @@ class HandModel:
             if isinstance(arr, list | tuple):
                 items[:0] = list(arr)
                 continue
+            if arr is None:  # np.asarray(None).tobytes() is an object address: not a stable key
+                h.update(b"None")
+                continue
             x = arr.detach().cpu().numpy() if isinstance(arr, torch.Tensor) else np.asarray(arr)
             h.update(str(x.dtype).encode() + str(x.shape).encode())
             h.update(np.ascontiguousarray(x).tobytes())
