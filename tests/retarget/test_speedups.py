@@ -25,6 +25,8 @@ from synmandex.retarget.solve import (
     retarget_keypoints,
 )
 
+from .test_solve import _robot_keypoints_as_human
+
 
 @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
 def test_rotation_step_matches_so3_exp(dtype: torch.dtype, gen: torch.Generator) -> None:
@@ -46,17 +48,6 @@ def _thumb_in_palm(hand: HandModel, B: int) -> torch.Tensor:
     q[:, names.index("right_hand_thumb_rota_joint1")] = 1.7
     q[:, names.index("right_hand_thumb_rota_joint2")] = 1.7
     return q
-
-
-def _robot_keypoints_as_human(hand: HandModel, q: torch.Tensor, T: torch.Tensor) -> torch.Tensor:
-    """A 21-point MediaPipe set made by robot FK: matched points, DIPs halfway PIP -> tip."""
-    corr = correspondence(hand)
-    kp_r = hand.forward_kinematics(q, T).keypoints  # (B, N, 3)
-    out = torch.zeros(q.shape[0], 21, 3, dtype=q.dtype)
-    out[:, corr.human_index] = kp_r[:, corr.robot_index]
-    for dip in (7, 11, 15, 19):
-        out[:, dip] = 0.5 * (out[:, dip - 1] + out[:, dip + 1])
-    return out
 
 
 def _problem(hand: HandModel, q: torch.Tensor, pinch: torch.Tensor, cfg: RetargetConfig):  # type: ignore[no-untyped-def]
