@@ -3,8 +3,11 @@
 Run: ``make bench`` or ``OMP_NUM_THREADS=1 .venv/bin/python benchmarks/bench_hands.py``
 (``--compiled`` adds rows for ``HandConfig(compile=True)``, which compiles for minutes first;
 ``--threads N`` sets torch's threads; ``--acceptance-only`` stops after the FK + surface
-points + self-collision rows). ``torch_kernels_*`` rows repeat the acceptance rows with
-``HandConfig(kernels="torch")`` (the eager torch self-collision kernels instead of numba).
+points + self-collision rows; ``--default-malloc`` skips the allocator settings that the
+CLI makes, :func:`synmandex.allocator.configure_allocator`). The acceptance rows read the
+surface points (normals are made when read); ``*_with_normals_*`` rows read the normals too.
+``torch_kernels_*`` rows repeat the acceptance rows with ``HandConfig(kernels="torch")``
+(the eager torch kernels instead of the fused numba ones).
 ``*_reference_ms`` rows time the reference kernels (``collision.union_signed_distance``,
 ``collision.capsule_capsule_distance``) on the same inputs, for the speed-up. ``*_cpu_ms``
 rows are the best process CPU time of the same call (on a shared machine the wall time also
@@ -21,6 +24,7 @@ from collections.abc import Callable
 import torch
 
 from _common import best_of, emit
+from synmandex.allocator import configure_allocator
 from synmandex.hands import HandConfig, get_hand
 from synmandex.hands import collision as col
 from synmandex.hands.model import HandModel
@@ -58,13 +62,23 @@ def fk_surface_self(hand: HandModel, results: dict[str, object], prefix: str, ge
                 parts: dict[str, Callable[[], object]] = {
                     "fk": lambda q=q, T=T: hand.forward_kinematics(q, T, limits="ignore"),
                     "surface_points": lambda fk=fk: hand.surface_points(fk),
+                    "surface_normals": lambda fk=fk: hand.surface_points(fk).normals,
                     "self_collision": lambda fk=fk: hand.self_collision_distance(fk),
                 }
                 results[f"{key}_parts_cpu_ms"] = {
                     k: round(1e3 * best_of_cpu(f, repeats=10), 3) for k, f in parts.items()
                 }
+
+        def fwd_normals(q: torch.Tensor = q, T: torch.Tensor = T) -> None:
+            with torch.inference_mode():
+                fk = hand.forward_kinematics(q, T, limits="ignore")
+                hand.surface_points(fk).normals  # noqa: B018 - made when read
+                hand.self_collision_distance(fk)
+
         results[f"{key}_ms"] = round(1e3 * best_of(fwd, repeats=10), 3)
         results[f"{key}_cpu_ms"] = round(1e3 * best_of_cpu(fwd, repeats=10), 3)
+        results[f"{key}_with_normals_ms"] = round(1e3 * best_of(fwd_normals, repeats=10), 3)
+        results[f"{key}_with_normals_cpu_ms"] = round(1e3 * best_of_cpu(fwd_normals, repeats=10), 3)
         results[f"{key}_fwd_bwd_ms"] = round(1e3 * best_of(fwd_bwd, repeats=5), 3)
         results[f"{key}_fwd_bwd_cpu_ms"] = round(1e3 * best_of_cpu(fwd_bwd, repeats=5), 3)
 
@@ -76,7 +90,13 @@ def main() -> None:
     parser.add_argument(
         "--acceptance-only", action="store_true", help="only FK + surface points + self-collision"
     )
+    parser.add_argument(
+        "--default-malloc",
+        action="store_true",
+        help="leave glibc malloc as it is (default: synmandex.allocator.configure_allocator, as the CLI)",
+    )
     args = parser.parse_args()
+    allocator = None if args.default_malloc else configure_allocator()
     torch.set_num_threads(args.threads)
     hand = get_hand("xhand_right")
     results: dict[str, object] = {
@@ -86,6 +106,7 @@ def main() -> None:
         "num_self_collision_pairs": len(hand.self_collision_pairs),
         "num_self_collision_capsule_pairs": int(hand._buffers64.pair_i.shape[0]),
         "torch_threads": torch.get_num_threads(),
+        "allocator_configured": bool(allocator and allocator.applied),
         "load": [round(x, 2) for x in os.getloadavg()],
     }
     gen = torch.Generator().manual_seed(0)

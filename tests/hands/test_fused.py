@@ -126,3 +126,194 @@ def test_unavailable_numba_falls_back_to_torch(gen: torch.Generator, monkeypatch
 def test_kernels_config_validated() -> None:
     with pytest.raises(ConfigError, match="kernels must be 'auto' or 'torch'"):
         HandConfig(kernels="numba")  # type: ignore[arg-type]
+
+
+def _pose(gen: torch.Generator, B: int, dtype: torch.dtype) -> torch.Tensor:
+    """B random rigid transforms (4, 4)."""
+    T = torch.eye(4, dtype=dtype).repeat(B, 1, 1)
+    R = torch.linalg.qr(torch.randn(B, 3, 3, generator=gen, dtype=torch.float64))[0]
+    T[:, :3, :3] = (R * torch.sign(torch.linalg.det(R))[:, None, None]).to(dtype)
+    T[:, :3, 3] = (torch.randn(B, 3, generator=gen, dtype=torch.float64) * 0.3).to(dtype)
+    return T
+
+
+@pytest.mark.parametrize("name", ["xhand_right", "xhand_left"])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("with_root", [False, True])
+def test_fused_fk_and_points_equal_torch_path(
+    name: str, dtype: torch.dtype, with_root: bool, gen: torch.Generator
+) -> None:
+    """FK (link poses, keypoints), surface points and normals, contact candidates: the numba
+    kernels give the torch kernels' values, and the same gradients in q and the root pose."""
+    fast, slow = get_hand(name), get_hand(name, HandConfig(kernels="torch"))
+    B = 17
+    q = fast.sample_q(B, gen, dtype=dtype)
+    T0 = _pose(gen, B, dtype) if with_root else None
+    weights = None
+    outs = []
+    for hand in (fast, slow):
+        qq = q.clone().requires_grad_(True)
+        TT = None if T0 is None else T0.clone().requires_grad_(True)
+        fk = hand.forward_kinematics(qq, TT)
+        sp = hand.surface_points(fk)
+        cc = hand.contact_candidates(fk)
+        parts = (fk.T_world_link, fk.keypoints, sp.points, sp.normals, cc.points, cc.normals)
+        if weights is None:
+            weights = [torch.randn(p.shape, generator=gen, dtype=dtype) for p in parts]
+        loss = sum((p * w).sum() for p, w in zip(parts, weights, strict=True))
+        grads = torch.autograd.grad(loss, [qq] if TT is None else [qq, TT])
+        outs.append(([p.detach() for p in parts], grads))
+    tol = 2e-6 if dtype == torch.float32 else 1e-12
+    for a, b in zip(outs[0][0], outs[1][0], strict=True):
+        assert a.dtype == dtype
+        assert a.shape == b.shape
+        torch.testing.assert_close(a, b, atol=tol, rtol=0)
+    for a, b in zip(outs[0][1], outs[1][1], strict=True):
+        torch.testing.assert_close(a, b, atol=1000 * tol, rtol=0)
+
+
+def test_fused_fk_gradcheck(gen: torch.Generator) -> None:
+    """The FK's hand-written backward against finite differences (q and the root pose)."""
+    hand = get_hand("xhand_right")
+    arr = hand._fused_arrays(torch.zeros(1, dtype=torch.float64)).fk
+    q = hand.sample_q(3, gen).requires_grad_(True)
+    T0 = _pose(gen, 3, torch.float64).requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda q, T: fused.forward_kinematics(q, T, arr), (q, T0))
+    assert torch.autograd.gradcheck(lambda q: fused.forward_kinematics(q, None, arr), (q,))
+
+
+def test_fused_link_points_and_capsule_axes_gradcheck(gen: torch.Generator) -> None:
+    """points_on_links (affine and rotation only) and capsule_axes against finite differences."""
+    hand = get_hand("xhand_right")
+    b = hand._buf(torch.zeros(1, dtype=torch.float64))
+    fa = hand._fused_arrays(b.cap_a)
+    q = hand.sample_q(2, gen)
+    T = hand.forward_kinematics(q).T_world_link.detach().requires_grad_(True)  # (2, L, 4, 4)
+    for affine in (True, False):
+        assert torch.autograd.gradcheck(
+            lambda T, affine=affine: fused.points_on_links(T, b.surf_p, fa.surf_rows, affine), (T,)
+        )
+    assert torch.autograd.gradcheck(lambda T: fused.capsule_axes(T, b.cap_link, b.cap_a, fa.cap_d), (T,))
+
+
+def test_fused_kernels_on_an_empty_batch() -> None:
+    """B = 0 through the fused FK, surface points and contact candidates: empty outputs."""
+    hand = get_hand("xhand_right")
+    fk = hand.forward_kinematics(hand.q_open[None].float()[:0])
+    assert fk.T_world_link.shape == (0, hand.num_links, 4, 4)
+    assert fk.keypoints.shape[0] == 0
+    assert hand.surface_points(fk).points.shape == (0, hand.config.num_surface_points, 3)
+    assert hand.surface_points(fk).normals.shape == (0, hand.config.num_surface_points, 3)
+    assert hand.contact_candidates(fk).points.shape[0] == 0
+
+
+def test_surface_normals_are_made_when_read(gen: torch.Generator, monkeypatch: pytest.MonkeyPatch) -> None:
+    """surface_points writes only the points; the normals are computed once, on first access,
+    and unpacking gives both."""
+    hand = get_hand("xhand_right")
+    fk = hand.forward_kinematics(hand.sample_q(4, gen))
+    calls: list[bool] = []
+    real = fused.points_on_links
+
+    def counting(T: torch.Tensor, v: torch.Tensor, rows: object, affine: bool) -> torch.Tensor:
+        calls.append(affine)
+        return real(T, v, rows, affine)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(fused, "points_on_links", counting)
+    sp = hand.surface_points(fk)
+    assert calls == [True]
+    n1 = sp.normals
+    n2 = sp.normals
+    assert calls == [True, False]
+    assert n1 is n2
+    p, n = sp
+    assert p is sp.points
+    assert n is n1
+    torch.testing.assert_close(n1.norm(dim=-1), torch.ones(4, hand.config.num_surface_points, dtype=n1.dtype))
+
+
+@pytest.mark.parametrize("inference", [False, True])
+def test_threaded_chunks_equal_one_thread(
+    inference: bool, gen: torch.Generator, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With torch's threads > 1 the kernels split the batch into chunks on worker threads: the
+    same values, bit for bit, as one thread (each row's arithmetic is unchanged), also under
+    inference_mode (thread-local in torch, so the workers must inherit it); the gradients to
+    rounding (autograd sums the link poses' gradient contributions in another order)."""
+    hand = get_hand("xhand_right")
+    q = hand.sample_q(37, gen, dtype=torch.float64)
+    T0 = _pose(gen, 37, torch.float64)
+
+    def run() -> list[torch.Tensor]:
+        if inference:
+            with torch.inference_mode():
+                fk = hand.forward_kinematics(q, T0)
+                sp = hand.surface_points(fk)
+                return [
+                    fk.T_world_link,
+                    fk.keypoints,
+                    sp.points,
+                    sp.normals,
+                    hand.self_collision_distance(fk),
+                ]
+        qq, TT = q.clone().requires_grad_(True), T0.clone().requires_grad_(True)
+        fk = hand.forward_kinematics(qq, TT)
+        sp = hand.surface_points(fk)
+        d = hand.self_collision_distance(fk)
+        loss = fk.keypoints.sum() + (sp.points**2).sum() + sp.normals[..., 0].sum() + d.clamp(max=0.01).sum()
+        loss.backward()
+        assert qq.grad is not None
+        assert TT.grad is not None
+        return [t.detach() for t in (fk.T_world_link, sp.points, sp.normals, d)] + [qq.grad, TT.grad]
+
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        one = run()
+        torch.set_num_threads(3)
+        monkeypatch.setattr(fused, "MIN_PARALLEL_WORK", 0)
+        assert fused.num_chunks(37, 1) == 3
+        chunked = run()
+    finally:
+        torch.set_num_threads(threads)
+    n_values = 5 if inference else 4
+    for k, (a, b) in enumerate(zip(one, chunked, strict=True)):
+        tol = 0.0 if k < n_values else 1e-12
+        torch.testing.assert_close(a, b, atol=tol, rtol=0)
+
+
+def test_chunk_bounds_cover_the_batch() -> None:
+    assert fused.chunk_bounds(10, 3) == [(0, 3), (3, 6), (6, 10)]
+    assert fused.chunk_bounds(0, 1) == [(0, 0)]
+    assert fused.map_chunks(lambda b0, b1: b1 - b0, 10, 3) == [3, 3, 4]
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="needs os.fork")
+def test_threaded_kernels_after_fork(gen: torch.Generator, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A forked child (whose copy of the thread pool has no threads) still runs chunked kernels."""
+    import os
+    import time
+
+    hand = get_hand("xhand_right")
+    q = hand.sample_q(16, gen)
+    monkeypatch.setattr(fused, "MIN_PARALLEL_WORK", 0)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        expected = hand.surface_points(hand.forward_kinematics(q)).points  # starts the pool here
+        pid = os.fork()
+        if pid == 0:  # child: exit 0 only if the chunked kernel returns the same points
+            ok = torch.equal(hand.surface_points(hand.forward_kinematics(q)).points, expected)
+            os._exit(0 if ok else 1)
+        deadline = time.monotonic() + 60.0
+        done, status = 0, 0
+        while not done and time.monotonic() < deadline:  # a deadlocked child must fail, not hang
+            done, status = os.waitpid(pid, os.WNOHANG)
+            time.sleep(0.05)
+        if not done:
+            os.kill(pid, 9)
+            os.waitpid(pid, 0)
+    finally:
+        torch.set_num_threads(threads)
+    assert done, "the forked child did not finish within 60 s (deadlocked thread pool?)"
+    assert os.waitstatus_to_exitcode(status) == 0

@@ -71,8 +71,12 @@ def main(argv: list[str] | None = None) -> int:
     """Console-script entry point; returns the exit status.
 
     Usage errors exit with status 2 (click's convention); a :class:`SynmandexError` prints
-    ``error: <message>`` to stderr and also exits with status 2.
+    ``error: <message>`` to stderr and also exits with status 2. The allocator is set up for
+    large tensors first (:func:`synmandex.allocator.configure_allocator`).
     """
+    from synmandex.allocator import configure_allocator
+
+    configure_allocator()  # large tensors reuse mapped pages (synmandex.allocator)
     app = build_app()
     try:
         app(args=argv, prog_name="synmandex")

@@ -18,11 +18,19 @@ afterwards). CPU tensors only: other devices use the torch path (``HandConfig.ke
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from functools import cache
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 import numpy as np
 import torch
+
+if TYPE_CHECKING:
+    from synmandex.hands.kinematics import KinematicBuffers
+
+T_out = TypeVar("T_out")
 
 
 def available() -> bool:
@@ -39,9 +47,11 @@ def _kernels() -> tuple[Any, Any]:
     """The two kernels, compiled lazily (importing numba costs ~0.3 s, so only when used)."""
     import numba
 
-    jit = numba.njit(cache=True, boundscheck=False, nogil=True)
+    # "contract": multiply-adds may fuse (FMA); no other fast-math licence (infinities and
+    # NaN keep their meaning). 20 % faster forward at B = 1024.
+    jit = numba.njit(cache=True, boundscheck=False, nogil=True, fastmath={"contract"})
 
-    @numba.njit(inline="always", cache=True)
+    @numba.njit(inline="always", cache=True, fastmath={"contract"})
     def closest(
         d1x: float,
         d1y: float,
@@ -159,6 +169,50 @@ def _np(x: torch.Tensor) -> np.ndarray:
     return np.ascontiguousarray(x.detach().numpy())
 
 
+#: Below this many (row x item) units of work a kernel runs on one thread (a thread hand-off
+#: costs tens of microseconds).
+MIN_PARALLEL_WORK = 1 << 15
+_POOL: list[tuple[int, ThreadPoolExecutor]] = []  # (workers, pool)
+os.register_at_fork(after_in_child=_POOL.clear)  # a forked child has none of the pool's threads
+
+
+def num_chunks(B: int, work_per_row: int) -> int:
+    """How many batch chunks (threads) a kernel over ``B`` rows uses: ``torch.get_num_threads()``
+    (the caller's intra-op setting), or 1 for small work."""
+    n = torch.get_num_threads()
+    if n <= 1 or B * work_per_row < MIN_PARALLEL_WORK:
+        return 1
+    return max(1, min(n, B // 8))
+
+
+def chunk_bounds(B: int, n: int) -> list[tuple[int, int]]:
+    """``n`` contiguous ranges covering ``[0, B)``, as equal as possible."""
+    edges = [B * k // n for k in range(n + 1)]
+    return [(edges[k], edges[k + 1]) for k in range(n)]
+
+
+def map_chunks(fn: Callable[[int, int], T_out], B: int, n: int) -> list[T_out]:
+    """``[fn(b0, b1) for each chunk]``, the chunks after the first on worker threads (the numba
+    kernels release the GIL); results in chunk order. Exceptions propagate. The workers run
+    under the caller's autograd mode (grad and inference mode are thread-local in torch)."""
+    bounds = chunk_bounds(B, n)
+    if n <= 1:
+        return [fn(*bounds[0])]
+    grad, inference = torch.is_grad_enabled(), torch.is_inference_mode_enabled()
+
+    def in_mode(b0: int, b1: int) -> T_out:
+        with torch.inference_mode(inference), torch.set_grad_enabled(grad):
+            return fn(b0, b1)
+
+    if not _POOL or _POOL[0][0] < n - 1:  # grow the pool when asked for more threads
+        if _POOL:
+            _POOL.pop()[1].shutdown(wait=False)
+        _POOL.append((n - 1, ThreadPoolExecutor(max_workers=n - 1, thread_name_prefix="synmandex-fused")))
+    futures = [_POOL[0][1].submit(in_mode, b0, b1) for b0, b1 in bounds[1:]]
+    first = fn(*bounds[0])
+    return [first] + [f.result() for f in futures]
+
+
 class _SelfCollisionMin(torch.autograd.Function):
     """Link-pair minimum of capsule-pair signed distances, forward and backward in numba."""
 
@@ -211,3 +265,449 @@ def self_collision_min(
     """
     out: torch.Tensor = _SelfCollisionMin.apply(a, d, pair_i, pair_j, pair_r, pair_link, num_link_pairs)  # type: ignore[no-untyped-call]
     return out
+
+
+@cache
+def _link_kernels() -> tuple[Any, ...]:  # noqa: C901 - numba kernels are nested loops
+    """FK, points on links and capsule axes: forward and backward kernels (compiled lazily)."""
+    import numba
+
+    jit = numba.njit(cache=True, boundscheck=False, nogil=True)
+
+    @jit
+    def fk_forward(
+        q: np.ndarray,
+        T_root: np.ndarray,
+        has_root: bool,
+        order: np.ndarray,
+        parent: np.ndarray,
+        joint_index: np.ndarray,
+        basis: np.ndarray,
+        kp_link: np.ndarray,
+        kp_off: np.ndarray,
+        T: np.ndarray,
+        kp: np.ndarray,
+    ) -> None:  # pragma: no cover - compiled by numba
+        # q (B, J); T_root (B, 4, 4); order (L,) parents first; parent (L,) -1 for a root;
+        # joint_index (L,) (J: fixed); basis (L, 4, 12) the top rows of [I, K, K^2, P] local
+        # generators; kp_link (N,), kp_off (N, 3). Out: T (B, L, 4, 4), kp (B, N, 3).
+        B, J = q.shape
+        L = order.shape[0]
+        zero = q.dtype.type(0.0)
+        one = q.dtype.type(1.0)
+        X = np.empty(12, q.dtype)
+        for b in range(B):
+            for k in range(L):
+                link = order[k]
+                j = joint_index[link]
+                qv = q[b, j] if j < J else zero
+                s = np.sin(qv)
+                c1 = one - np.cos(qv)
+                for e in range(12):
+                    X[e] = (
+                        basis[link, 0, e]
+                        + s * basis[link, 1, e]
+                        + c1 * basis[link, 2, e]
+                        + qv * basis[link, 3, e]
+                    )
+                p = parent[link]
+                Tl = T[b, link]
+                if p < 0 and not has_root:
+                    for r in range(3):
+                        for c in range(4):
+                            Tl[r, c] = X[4 * r + c]
+                else:
+                    P = T[b, p] if p >= 0 else T_root[b]
+                    for r in range(3):
+                        p0, p1, p2 = P[r, 0], P[r, 1], P[r, 2]
+                        for c in range(4):
+                            Tl[r, c] = p0 * X[c] + p1 * X[4 + c] + p2 * X[8 + c]
+                        Tl[r, 3] += P[r, 3]
+                Tl[3, 0] = zero
+                Tl[3, 1] = zero
+                Tl[3, 2] = zero
+                Tl[3, 3] = one
+            for n in range(kp_link.shape[0]):
+                Tl = T[b, kp_link[n]]
+                o0, o1, o2 = kp_off[n, 0], kp_off[n, 1], kp_off[n, 2]
+                for r in range(3):
+                    kp[b, n, r] = Tl[r, 0] * o0 + Tl[r, 1] * o1 + Tl[r, 2] * o2 + Tl[r, 3]
+
+    @jit
+    def fk_backward(  # noqa: C901 - one reverse sweep
+        q: np.ndarray,
+        T_root: np.ndarray,
+        has_root: bool,
+        order: np.ndarray,
+        parent: np.ndarray,
+        joint_index: np.ndarray,
+        basis: np.ndarray,
+        kp_link: np.ndarray,
+        kp_off: np.ndarray,
+        T: np.ndarray,
+        g_T: np.ndarray,
+        g_kp: np.ndarray,
+        g_q: np.ndarray,
+        g_root: np.ndarray,
+    ) -> None:  # pragma: no cover - compiled by numba
+        # T: the forward's poses; g_T (B, L, 4, 4), g_kp (B, N, 3) upstream gradients;
+        # g_q (B, J), g_root (B, 4, 4) zeros on entry. Reverse sweep over the tree: for the
+        # affine T_l = P X_l (3x4 top rows), dL/dX = P_R^T G_l, dL/dP_R += G_l X_l^T (the
+        # translation column included), dL/dP_t += G_t, and dL/dq += <dL/dX, dX/dq> with
+        # dX/dq = cos q basis_1 + sin q basis_2 + basis_3.
+        B, J = q.shape
+        L = order.shape[0]
+        zero = q.dtype.type(0.0)
+        one = q.dtype.type(1.0)
+        G = np.empty((L, 3, 4), q.dtype)
+        X = np.empty(12, q.dtype)
+        for b in range(B):
+            for link in range(L):
+                for r in range(3):
+                    for c in range(4):
+                        G[link, r, c] = g_T[b, link, r, c]
+            for n in range(kp_link.shape[0]):
+                link = kp_link[n]
+                o0, o1, o2 = kp_off[n, 0], kp_off[n, 1], kp_off[n, 2]
+                for r in range(3):
+                    g = g_kp[b, n, r]
+                    G[link, r, 0] += g * o0
+                    G[link, r, 1] += g * o1
+                    G[link, r, 2] += g * o2
+                    G[link, r, 3] += g
+            for k in range(L - 1, -1, -1):
+                link = order[k]
+                j = joint_index[link]
+                qv = q[b, j] if j < J else zero
+                s = np.sin(qv)
+                co = np.cos(qv)
+                c1 = one - co
+                for e in range(12):
+                    X[e] = (
+                        basis[link, 0, e]
+                        + s * basis[link, 1, e]
+                        + c1 * basis[link, 2, e]
+                        + qv * basis[link, 3, e]
+                    )
+                p = parent[link]
+                identity = p < 0 and not has_root
+                P = T[b, p] if p >= 0 else T_root[b]
+                Gl = G[link]
+                if j < J:
+                    acc = zero
+                    for c in range(4):
+                        for r in range(3):
+                            if identity:
+                                gx = Gl[r, c]
+                            else:
+                                gx = P[0, r] * Gl[0, c] + P[1, r] * Gl[1, c] + P[2, r] * Gl[2, c]
+                            e = 4 * r + c
+                            acc += gx * (co * basis[link, 1, e] + s * basis[link, 2, e] + basis[link, 3, e])
+                    g_q[b, j] += acc
+                if identity:
+                    continue
+                Gp = G[p] if p >= 0 else g_root[b]
+                for r in range(3):
+                    for c in range(3):
+                        Gp[r, c] += (
+                            Gl[r, 0] * X[4 * c]
+                            + Gl[r, 1] * X[4 * c + 1]
+                            + Gl[r, 2] * X[4 * c + 2]
+                            + Gl[r, 3] * X[4 * c + 3]
+                        )
+                    Gp[r, 3] += Gl[r, 3]
+
+    @numba.njit(cache=True, boundscheck=False, nogil=True, fastmath={"contract"})
+    def link_points_forward(
+        T: np.ndarray, slices: np.ndarray, v: np.ndarray, affine: bool, out: np.ndarray
+    ) -> None:  # pragma: no cover - compiled by numba
+        # T (B, L, 4, 4); slices (S, 3) rows (link, start, stop); v (P, 3); out (B, P, 3):
+        # R v + t (affine) or R v of each point's link.
+        B = T.shape[0]
+        zero = T.dtype.type(0.0)
+        for b in range(B):
+            for k in range(slices.shape[0]):
+                Tl = T[b, slices[k, 0]]
+                r00, r01, r02 = Tl[0, 0], Tl[0, 1], Tl[0, 2]
+                r10, r11, r12 = Tl[1, 0], Tl[1, 1], Tl[1, 2]
+                r20, r21, r22 = Tl[2, 0], Tl[2, 1], Tl[2, 2]
+                t0, t1, t2 = (Tl[0, 3], Tl[1, 3], Tl[2, 3]) if affine else (zero, zero, zero)
+                o = out[b]
+                for p in range(slices[k, 1], slices[k, 2]):
+                    x, y, z = v[p, 0], v[p, 1], v[p, 2]
+                    o[p, 0] = r00 * x + r01 * y + r02 * z + t0
+                    o[p, 1] = r10 * x + r11 * y + r12 * z + t1
+                    o[p, 2] = r20 * x + r21 * y + r22 * z + t2
+
+    @jit
+    def link_points_backward(
+        g: np.ndarray, slices: np.ndarray, v: np.ndarray, affine: bool, g_T: np.ndarray
+    ) -> None:  # pragma: no cover - compiled by numba
+        # g (B, P, 3) upstream; g_T (B, L, 4, 4) zeros on entry: sum over each link's points
+        # of g v^T (and g into the translation column when affine).
+        B = g.shape[0]
+        for b in range(B):
+            gb = g[b]
+            for k in range(slices.shape[0]):
+                Gl = g_T[b, slices[k, 0]]
+                for r in range(3):
+                    s0 = gb.dtype.type(0.0)
+                    s1 = gb.dtype.type(0.0)
+                    s2 = gb.dtype.type(0.0)
+                    s3 = gb.dtype.type(0.0)
+                    for p in range(slices[k, 1], slices[k, 2]):
+                        gr = gb[p, r]
+                        s0 += gr * v[p, 0]
+                        s1 += gr * v[p, 1]
+                        s2 += gr * v[p, 2]
+                        s3 += gr
+                    Gl[r, 0] += s0
+                    Gl[r, 1] += s1
+                    Gl[r, 2] += s2
+                    if affine:
+                        Gl[r, 3] += s3
+
+    @jit
+    def capsule_axes_forward(
+        Tf: np.ndarray,
+        num_links: int,
+        cap_link: np.ndarray,
+        a_loc: np.ndarray,
+        d_loc: np.ndarray,
+        a: np.ndarray,
+        d: np.ndarray,
+    ) -> None:  # pragma: no cover - compiled by numba
+        # Tf: (B * L * 16,) the flat (B, L, 4, 4) poses; cap_link (C,); a_loc, d_loc (C, 3)
+        # start points and axes in their link's frame. Out: a, d flat (C, 3, B), batch
+        # innermost. Flat indices: numba's views per element kept this loop 4x slower.
+        B = Tf.shape[0] // (num_links * 16)
+        for c in range(cap_link.shape[0]):
+            l16 = cap_link[c] * 16
+            ax, ay, az = a_loc[c, 0], a_loc[c, 1], a_loc[c, 2]
+            dx, dy, dz = d_loc[c, 0], d_loc[c, 1], d_loc[c, 2]
+            o = c * 3 * B
+            for b in range(B):
+                i = b * num_links * 16 + l16
+                t0, t1, t2, t3 = Tf[i], Tf[i + 1], Tf[i + 2], Tf[i + 3]
+                t4, t5, t6, t7 = Tf[i + 4], Tf[i + 5], Tf[i + 6], Tf[i + 7]
+                t8, t9, t10, t11 = Tf[i + 8], Tf[i + 9], Tf[i + 10], Tf[i + 11]
+                a[o + b] = t0 * ax + t1 * ay + t2 * az + t3
+                a[o + B + b] = t4 * ax + t5 * ay + t6 * az + t7
+                a[o + 2 * B + b] = t8 * ax + t9 * ay + t10 * az + t11
+                d[o + b] = t0 * dx + t1 * dy + t2 * dz
+                d[o + B + b] = t4 * dx + t5 * dy + t6 * dz
+                d[o + 2 * B + b] = t8 * dx + t9 * dy + t10 * dz
+
+    @jit
+    def capsule_axes_backward(
+        g_a: np.ndarray,
+        g_d: np.ndarray,
+        num_links: int,
+        cap_link: np.ndarray,
+        a_loc: np.ndarray,
+        d_loc: np.ndarray,
+        g_T: np.ndarray,
+    ) -> None:  # pragma: no cover - compiled by numba
+        # g_a, g_d: flat (C, 3, B) upstream; g_T: flat (B, L, 4, 4) zeros on entry.
+        B = g_T.shape[0] // (num_links * 16)
+        for c in range(cap_link.shape[0]):
+            l16 = cap_link[c] * 16
+            ax, ay, az = a_loc[c, 0], a_loc[c, 1], a_loc[c, 2]
+            dx, dy, dz = d_loc[c, 0], d_loc[c, 1], d_loc[c, 2]
+            o = c * 3 * B
+            for b in range(B):
+                i = b * num_links * 16 + l16
+                for r in range(3):
+                    ga = g_a[o + r * B + b]
+                    gd = g_d[o + r * B + b]
+                    g_T[i + 4 * r] += ga * ax + gd * dx
+                    g_T[i + 4 * r + 1] += ga * ay + gd * dy
+                    g_T[i + 4 * r + 2] += ga * az + gd * dz
+                    g_T[i + 4 * r + 3] += ga
+
+    return (
+        fk_forward,
+        fk_backward,
+        link_points_forward,
+        link_points_backward,
+        capsule_axes_forward,
+        capsule_axes_backward,
+    )
+
+
+class FKArrays(NamedTuple):
+    """The numpy buffers of the fused FK for one dtype (:func:`fk_arrays`)."""
+
+    order: np.ndarray  # (L,) int64, parents before children
+    parent: np.ndarray  # (L,) int64, -1 for the root
+    joint_index: np.ndarray  # (L,) int64, J for fixed joints
+    basis: np.ndarray  # (L, 4, 12) top rows of the local generators (kinematics.joint_motion_fast)
+    kp_link: np.ndarray  # (N,) int64
+    kp_offset: np.ndarray  # (N, 3)
+
+
+def fk_arrays(kin: KinematicBuffers, kp_link: torch.Tensor, kp_offset: torch.Tensor) -> FKArrays:
+    """The fused FK's buffers from the torch ones (``kin`` and the keypoints in its dtype)."""
+    L = kin.basis.shape[0]
+    return FKArrays(
+        torch.cat(list(kin.levels)).cpu().numpy().astype(np.int64),
+        np.asarray(kin.parent, dtype=np.int64),
+        kin.joint_index.cpu().numpy().astype(np.int64),
+        np.ascontiguousarray(kin.basis.detach().cpu().numpy()[:, :, :12]).reshape(L, 4, 12),
+        kp_link.cpu().numpy().astype(np.int64),
+        np.ascontiguousarray(kp_offset.detach().cpu().numpy()),
+    )
+
+
+class _ForwardKinematics(torch.autograd.Function):
+    """Link poses and keypoints from joints (and a root pose), forward and backward in numba."""
+
+    @staticmethod
+    def forward(ctx: Any, *args: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        q, T_root, arr = args
+        fwd = _link_kernels()[0]
+        qn = _np(q)
+        B, L, N = qn.shape[0], arr.order.shape[0], arr.kp_link.shape[0]
+        has_root = T_root is not None
+        Tr = _np(T_root) if has_root else np.zeros((1, 4, 4), qn.dtype)
+        T = np.empty((B, L, 4, 4), qn.dtype)
+        kp = np.empty((B, N, 3), qn.dtype)
+
+        def run(b0: int, b1: int) -> None:
+            Trc = Tr[b0:b1] if has_root else Tr
+            fwd(qn[b0:b1], Trc, has_root, arr.order, arr.parent, arr.joint_index, arr.basis, arr.kp_link,
+                arr.kp_offset, T[b0:b1], kp[b0:b1])  # fmt: skip
+
+        map_chunks(run, B, num_chunks(B, 4 * L))
+        T_t = torch.from_numpy(T)
+        ctx.save_for_backward(q, T_root, T_t)
+        ctx.arr = arr
+        return T_t, torch.from_numpy(kp)
+
+    @staticmethod
+    def backward(ctx: Any, *grads: torch.Tensor | None) -> tuple[torch.Tensor | None, ...]:
+        g_T, g_kp = grads
+        q, T_root, T_t = ctx.saved_tensors
+        arr = ctx.arr
+        bwd = _link_kernels()[1]
+        qn, T = _np(q), T_t.numpy()
+        B, L, N = qn.shape[0], arr.order.shape[0], arr.kp_link.shape[0]
+        has_root = T_root is not None
+        Tr = _np(T_root) if has_root else np.zeros((1, 4, 4), qn.dtype)
+        gT = _np(g_T.to(q.dtype)) if g_T is not None else np.zeros((B, L, 4, 4), qn.dtype)
+        gk = _np(g_kp.to(q.dtype)) if g_kp is not None else np.zeros((B, N, 3), qn.dtype)
+        g_q = np.zeros_like(qn)
+        g_root = np.zeros((B if has_root else 1, 4, 4), qn.dtype)
+
+        def run(b0: int, b1: int) -> None:
+            Trc, grc = (Tr[b0:b1], g_root[b0:b1]) if has_root else (Tr, g_root)
+            bwd(qn[b0:b1], Trc, has_root, arr.order, arr.parent, arr.joint_index, arr.basis, arr.kp_link,
+                arr.kp_offset, T[b0:b1], gT[b0:b1], gk[b0:b1], g_q[b0:b1], grc)  # fmt: skip
+
+        map_chunks(run, B, num_chunks(B, 8 * L))
+        return torch.from_numpy(g_q), (torch.from_numpy(g_root) if has_root else None), None
+
+
+def forward_kinematics(
+    q: torch.Tensor, T_world_root: torch.Tensor | None, arrays: FKArrays
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Link poses ``T_world_link (B, L, 4, 4)`` and keypoints ``(B, N, 3)`` for ``q (B, J)``.
+
+    The same maths as :func:`synmandex.hands.kinematics.forward_kinematics_soa` (local
+    transforms ``basis_0 + sin q basis_1 + (1 - cos q) basis_2 + q basis_3``, composed from the
+    root, optionally onto ``T_world_root (B, 4, 4)``) in one pass per configuration, and the
+    reverse sweep of the tree for the gradients in ``q`` and ``T_world_root``. CPU tensors of
+    one floating dtype.
+    """
+    T, kp = _ForwardKinematics.apply(q, T_world_root, arrays)  # type: ignore[no-untyped-call]
+    return T, kp
+
+
+def slice_rows(link_slices: tuple[tuple[int, int, int], ...]) -> np.ndarray:
+    """``(link, start, stop)`` slices as an (S, 3) int64 array for :func:`points_on_links`."""
+    return np.asarray(link_slices, dtype=np.int64).reshape(-1, 3)
+
+
+class _LinkPoints(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx: Any, *args: Any) -> torch.Tensor:
+        T, v, rows, affine = args
+        fwd = _link_kernels()[2]
+        Tn = _np(T)
+        B = Tn.shape[0]
+        out = np.empty((B, v.shape[0], 3), Tn.dtype)
+        vn = _np(v)
+        map_chunks(lambda b0, b1: fwd(Tn[b0:b1], rows, vn, affine, out[b0:b1]), B, num_chunks(B, v.shape[0]))
+        ctx.save_for_backward(v)
+        ctx.rows, ctx.affine, ctx.shape = rows, affine, tuple(T.shape)
+        return torch.from_numpy(out)
+
+    @staticmethod
+    def backward(ctx: Any, *grads: torch.Tensor) -> tuple[torch.Tensor | None, ...]:
+        (g,) = grads
+        (v,) = ctx.saved_tensors
+        bwd = _link_kernels()[3]
+        vn = _np(v)
+        g_T = np.zeros(ctx.shape, vn.dtype)
+        gn = _np(g.to(v.dtype))
+        B = gn.shape[0]
+        map_chunks(
+            lambda b0, b1: bwd(gn[b0:b1], ctx.rows, vn, ctx.affine, g_T[b0:b1]), B, num_chunks(B, vn.shape[0])
+        )
+        return torch.from_numpy(g_T), None, None, None
+
+
+def points_on_links(
+    T_world_link: torch.Tensor, v_link: torch.Tensor, rows: np.ndarray, affine: bool
+) -> torch.Tensor:
+    """``R v + t`` (``affine``) or ``R v`` of points sorted by link: (B, L, 4, 4), (P, 3) -> (B, P, 3).
+
+    ``rows`` (S, 3) holds ``(link, start, stop)`` of every link that has points
+    (:func:`slice_rows`); ``v_link`` is a constant (no gradient flows to it). One pass per
+    configuration writes the contiguous (B, P, 3) output; the backward sums ``g [v, 1]^T``
+    over each link's points.
+    """
+    out: torch.Tensor = _LinkPoints.apply(T_world_link, v_link, rows, affine)  # type: ignore[no-untyped-call]
+    return out
+
+
+class _CapsuleAxes(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx: Any, *args: Any) -> tuple[torch.Tensor, torch.Tensor]:
+        T, cap_link, a_loc, d_loc = args
+        fwd = _link_kernels()[4]
+        Tn = _np(T)
+        B, L = Tn.shape[:2]
+        C = cap_link.shape[0]
+        a = np.empty((C, 3, B), Tn.dtype)
+        d = np.empty((C, 3, B), Tn.dtype)
+        fwd(Tn.reshape(-1), L, _np(cap_link), _np(a_loc), _np(d_loc), a.reshape(-1), d.reshape(-1))
+        ctx.save_for_backward(cap_link, a_loc, d_loc)
+        ctx.shape = tuple(T.shape)
+        return torch.from_numpy(a), torch.from_numpy(d)
+
+    @staticmethod
+    def backward(ctx: Any, *grads: torch.Tensor | None) -> tuple[torch.Tensor | None, ...]:
+        g_a, g_d = grads
+        cap_link, a_loc, d_loc = ctx.saved_tensors
+        bwd = _link_kernels()[5]
+        an = _np(a_loc)
+        C, B, L = cap_link.shape[0], ctx.shape[0], ctx.shape[1]
+        ga = _np(g_a.to(a_loc.dtype)) if g_a is not None else np.zeros((C, 3, B), an.dtype)
+        gd = _np(g_d.to(a_loc.dtype)) if g_d is not None else np.zeros((C, 3, B), an.dtype)
+        g_T = np.zeros(ctx.shape, an.dtype)
+        bwd(ga.reshape(-1), gd.reshape(-1), L, _np(cap_link), an, _np(d_loc), g_T.reshape(-1))
+        return torch.from_numpy(g_T), None, None, None
+
+
+def capsule_axes(
+    T_world_link: torch.Tensor, cap_link: torch.Tensor, a_link: torch.Tensor, d_link: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Capsule start points and axes in the world, each (C, 3, B) with the batch innermost.
+
+    Args:
+        T_world_link: (B, L, 4, 4); cap_link: (C,) long; a_link, d_link: (C, 3) start points
+            and axes ``b - a`` in their link's frame (constants, same dtype).
+    """
+    a, d = _CapsuleAxes.apply(T_world_link, cap_link, a_link, d_link)  # type: ignore[no-untyped-call]
+    return a, d

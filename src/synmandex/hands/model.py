@@ -18,6 +18,7 @@ import copy
 import dataclasses
 import math
 import os
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal, NamedTuple
 
@@ -68,10 +69,11 @@ class HandConfig(Config):
     own distance (only pairs between one and three margins apart at their closest sample: the
     rest are decided by the samples); ``pair_samples = 0`` keeps every pair of non-adjacent
     links.
-    ``kernels = "auto"`` runs the self-collision query on CPU tensors through the fused numba
-    kernels of :mod:`synmandex.hands.fused` (forward and backward; same values as the torch
-    path up to float rounding, ~15x faster at B = 1024), other devices through torch;
-    ``"torch"`` always uses the eager torch kernels.
+    ``kernels = "auto"`` runs the FK, surface points, contact candidates and the
+    self-collision query on CPU tensors through the fused numba kernels of
+    :mod:`synmandex.hands.fused` (forward and backward; same values as the torch path up to
+    float rounding), other devices through torch; ``"torch"`` always uses the eager torch
+    kernels.
     ``compile = True`` runs the self-collision query and the FK through ``torch.compile``
     (opt-in: needs a C++ compiler, compiles on first use, minutes on a small machine; same
     values as the eager path up to float rounding): without autograd the whole query (capsule
@@ -125,11 +127,39 @@ class ContactCandidates(NamedTuple):
     link_index: torch.Tensor  # (K,) long
 
 
-class SurfacePoints(NamedTuple):
-    """Points on the hand's primitive surface and their outward normals."""
+class SurfacePoints:
+    """Points on the hand's primitive surface (B, P, 3) and their outward normals (B, P, 3).
 
-    points: torch.Tensor  # (B, P, 3)
-    normals: torch.Tensor  # (B, P, 3)
+    ``normals`` is computed on first access, under the autograd mode of that access (most
+    callers, e.g. penetration into an object SDF, only need the points, and the normals are
+    another (B, P, 3) output to write); it is kept afterwards. Unpacks as ``points, normals``.
+    """
+
+    __slots__ = ("_make_normals", "_normals", "points")
+
+    def __init__(
+        self,
+        points: torch.Tensor,
+        normals: torch.Tensor | None = None,
+        make_normals: Callable[[], torch.Tensor] | None = None,
+    ) -> None:
+        if normals is None and make_normals is None:
+            raise ValueError("SurfacePoints needs normals or a function that makes them")
+        self.points = points
+        self._normals = normals
+        self._make_normals = make_normals
+
+    @property
+    def normals(self) -> torch.Tensor:
+        """(B, P, 3) unit outward normals."""
+        if self._normals is None:
+            assert self._make_normals is not None
+            self._normals = self._make_normals()
+            self._make_normals = None
+        return self._normals
+
+    def __iter__(self) -> Iterator[torch.Tensor]:
+        return iter((self.points, self.normals))
 
 
 class _Buffers(NamedTuple):
@@ -155,6 +185,13 @@ class _Buffers(NamedTuple):
     pair_link: torch.Tensor  # (Pp,) long, row of pair_gather holding each capsule pair
     lower: torch.Tensor  # (J,)
     upper: torch.Tensor  # (J,)
+
+
+class _FusedArrays(NamedTuple):
+    fk: fused.FKArrays
+    surf_rows: np.ndarray  # (S, 3) int64 (link, start, stop)
+    cand_rows: np.ndarray
+    cap_d: torch.Tensor  # (C, 3) capsule axes b - a in their link's frame
 
 
 def _sort_by_link(
@@ -215,6 +252,7 @@ class HandModel:
         self.keypoint_human_index = [(-1 if k.human_index is None else k.human_index) for k in spec.keypoints]
         self._buffers64 = self._build_buffers()
         self._cache: dict[tuple[str, torch.dtype], _Buffers] = {}
+        self._fused_cache: dict[torch.dtype, _FusedArrays] = {}
         self.vendor_meshes: VendorMeshes | None = None
 
     # ------------------------------------------------------------------ construction
@@ -577,6 +615,20 @@ class HandModel:
         grad = torch.is_grad_enabled() and any(x is not None and x.requires_grad for x in xs)
         return self.config.compile and not grad
 
+    def _fused_arrays(self, like: torch.Tensor) -> _FusedArrays:
+        """The numpy buffers of the fused kernels in ``like``'s dtype (built once per dtype)."""
+        key = like.dtype
+        if key not in self._fused_cache:
+            b = self._buf(like)
+            with torch.inference_mode(False):
+                self._fused_cache[key] = _FusedArrays(
+                    fused.fk_arrays(b.kin, b.kp_link, b.kp_offset),
+                    fused.slice_rows(self._surf_slices),
+                    fused.slice_rows(self._cand_slices),
+                    (b.cap_b - b.cap_a).contiguous(),
+                )
+        return self._fused_cache[key]
+
     def _fused(self, x: torch.Tensor) -> bool:
         """Whether a query on ``x`` runs the fused numba kernels (``config.kernels``, CPU)."""
         return (
@@ -684,6 +736,11 @@ class HandModel:
             fk_fn = col.compiled_kernel("forward_kinematics", forward_kinematics)
             T = fk_fn(q, b.kin, T_world_wrist)  # (B, L, 4, 4) in the world (or wrist) frame
             return HandFK(T, points_on_links(T, b.kp_link, b.kp_offset))
+        if self._fused(q) and (
+            T_world_wrist is None or (T_world_wrist.dtype == q.dtype and T_world_wrist.device == q.device)
+        ):
+            T_fused, kp_fused = fused.forward_kinematics(q, T_world_wrist, self._fused_arrays(q).fk)
+            return HandFK(T_fused, kp_fused)  # (B, L, 4, 4), (B, N, 3)
         T_soa = forward_kinematics_soa(q, b.kin, T_world_wrist)  # (L, 3, 4, B)
         kp = points_on_links_soa(T_soa, b.kp_link, b.kp_offset)  # (B, N, 3)
         return HandFK(soa_to_matrices(T_soa), kp)  # (B, L, 4, 4) in the world (or wrist) frame
@@ -724,12 +781,17 @@ class HandModel:
         """Points (B, P, 3) on the outer surface of the capsules and outward normals (B, P, 3).
 
         P = ``config.num_surface_points``, shared among links by surface area and placed by
-        farthest-point sampling (even spacing), in ``fk``'s frame.
+        farthest-point sampling (even spacing), in ``fk``'s frame. The normals are made when
+        first read (:class:`SurfacePoints`).
         """
-        b = self._buf(fk.T_world_link)
-        p = points_on_links_grouped(fk.T_world_link, b.surf_p, self._surf_slices)  # (B, P, 3)
-        n = rotate_on_links_grouped(fk.T_world_link, b.surf_n, self._surf_slices)  # (B, P, 3)
-        return SurfacePoints(p, n)
+        T = fk.T_world_link
+        b = self._buf(T)
+        if self._fused(T):
+            rows = self._fused_arrays(T).surf_rows
+            p = fused.points_on_links(T, b.surf_p, rows, True)  # (B, P, 3)
+            return SurfacePoints(p, make_normals=lambda: fused.points_on_links(T, b.surf_n, rows, False))
+        p = points_on_links_grouped(T, b.surf_p, self._surf_slices)  # (B, P, 3)
+        return SurfacePoints(p, make_normals=lambda: rotate_on_links_grouped(T, b.surf_n, self._surf_slices))
 
     def contact_candidates(self, fk: HandFK) -> ContactCandidates:
         """Contact candidates on pads and palm: points, normals (B, K, 3), link index (K,)."""
@@ -737,8 +799,13 @@ class HandModel:
         if not self._cand_slices:
             empty = fk.T_world_link.new_zeros(fk.T_world_link.shape[0], 0, 3)
             return ContactCandidates(empty, empty, b.cand_link)
-        p = points_on_links_grouped(fk.T_world_link, b.cand_p, self._cand_slices)  # (B, K, 3)
-        n = rotate_on_links_grouped(fk.T_world_link, b.cand_n, self._cand_slices)  # (B, K, 3)
+        T = fk.T_world_link
+        if self._fused(T):
+            rows = self._fused_arrays(T).cand_rows
+            p = fused.points_on_links(T, b.cand_p, rows, True)  # (B, K, 3)
+            return ContactCandidates(p, fused.points_on_links(T, b.cand_n, rows, False), b.cand_link)
+        p = points_on_links_grouped(T, b.cand_p, self._cand_slices)  # (B, K, 3)
+        n = rotate_on_links_grouped(T, b.cand_n, self._cand_slices)  # (B, K, 3)
         return ContactCandidates(p, n, b.cand_link)
 
     def signed_distance(self, fk: HandFK, x: torch.Tensor) -> torch.Tensor:
@@ -768,11 +835,19 @@ class HandModel:
                 b.pair_gather,
             )
             return out  # (B, pairs)
-        a, ax = self._capsule_axes(fk)  # (C, 3, B)
         if self._fused(fk.T_world_link):
+            T = fk.T_world_link
+            cap_d = self._fused_arrays(b.cap_a).cap_d
             pairs = b.pair_gather.shape[0]
-            d_link = fused.self_collision_min(a, ax, b.pair_i, b.pair_j, b.pair_r, b.pair_link, pairs)
-            return d_link.T  # (B, pairs)
+
+            def chunk(b0: int, b1: int) -> torch.Tensor:
+                a, ax = fused.capsule_axes(T[b0:b1], b.cap_link, b.cap_a, cap_d)  # (C, 3, b1 - b0)
+                return fused.self_collision_min(a, ax, b.pair_i, b.pair_j, b.pair_r, b.pair_link, pairs)
+
+            B = T.shape[0]
+            parts = fused.map_chunks(chunk, B, fused.num_chunks(B, b.pair_i.shape[0]))
+            return (parts[0] if len(parts) == 1 else torch.cat(parts, 1)).T  # (B, pairs)
+        a, ax = self._capsule_axes(fk)  # (C, 3, B)
         n = col.capsule_pair_distance_soa(a, ax, a, ax, b.pair_i, b.pair_j, self.config.compile)  # (Pp, B)
         d = n - b.pair_r[:, None]  # (Pp, B) signed distances
         pairs, width = b.pair_gather.shape
