@@ -290,15 +290,18 @@ def test_chunk_bounds_cover_the_batch() -> None:
 
 @pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="needs os.fork")
 def test_threaded_kernels_after_fork(gen: torch.Generator, monkeypatch: pytest.MonkeyPatch) -> None:
-    """A forked child (whose copy of the thread pool has no threads) still runs chunked kernels."""
+    """A forked child (whose copy of the thread pool has no threads) still runs chunked kernels.
+
+    torch stays on one thread (GNU OpenMP itself is not fork-safe); the kernels are made to use
+    two chunks, so the parent's pool is started before the fork."""
     import os
     import time
 
     hand = get_hand("xhand_right")
     q = hand.sample_q(16, gen)
-    monkeypatch.setattr(fused, "MIN_PARALLEL_WORK", 0)
+    monkeypatch.setattr(fused, "num_chunks", lambda B, work: 2)
     threads = torch.get_num_threads()
-    torch.set_num_threads(2)
+    torch.set_num_threads(1)
     try:
         expected = hand.surface_points(hand.forward_kinematics(q)).points  # starts the pool here
         pid = os.fork()

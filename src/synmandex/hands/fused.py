@@ -274,6 +274,14 @@ def _link_kernels() -> tuple[Any, ...]:  # noqa: C901 - numba kernels are nested
 
     jit = numba.njit(cache=True, boundscheck=False, nogil=True)
 
+    @numba.njit(inline="always", cache=True)
+    def local_transform(
+        basis_l: np.ndarray, s: float, c1: float, qv: float, X: np.ndarray
+    ) -> None:  # pragma: no cover - compiled by numba
+        # X (12,) = the top rows of basis_0 + sin q basis_1 + (1 - cos q) basis_2 + q basis_3
+        for e in range(12):
+            X[e] = basis_l[0, e] + s * basis_l[1, e] + c1 * basis_l[2, e] + qv * basis_l[3, e]
+
     @jit
     def fk_forward(
         q: np.ndarray,
@@ -302,14 +310,7 @@ def _link_kernels() -> tuple[Any, ...]:  # noqa: C901 - numba kernels are nested
                 j = joint_index[link]
                 qv = q[b, j] if j < J else zero
                 s = np.sin(qv)
-                c1 = one - np.cos(qv)
-                for e in range(12):
-                    X[e] = (
-                        basis[link, 0, e]
-                        + s * basis[link, 1, e]
-                        + c1 * basis[link, 2, e]
-                        + qv * basis[link, 3, e]
-                    )
+                local_transform(basis[link], s, one - np.cos(qv), qv, X)
                 p = parent[link]
                 Tl = T[b, link]
                 if p < 0 and not has_root:
@@ -334,7 +335,7 @@ def _link_kernels() -> tuple[Any, ...]:  # noqa: C901 - numba kernels are nested
                     kp[b, n, r] = Tl[r, 0] * o0 + Tl[r, 1] * o1 + Tl[r, 2] * o2 + Tl[r, 3]
 
     @jit
-    def fk_backward(  # noqa: C901 - one reverse sweep
+    def fk_backward(
         q: np.ndarray,
         T_root: np.ndarray,
         has_root: bool,
@@ -381,14 +382,7 @@ def _link_kernels() -> tuple[Any, ...]:  # noqa: C901 - numba kernels are nested
                 qv = q[b, j] if j < J else zero
                 s = np.sin(qv)
                 co = np.cos(qv)
-                c1 = one - co
-                for e in range(12):
-                    X[e] = (
-                        basis[link, 0, e]
-                        + s * basis[link, 1, e]
-                        + c1 * basis[link, 2, e]
-                        + qv * basis[link, 3, e]
-                    )
+                local_transform(basis[link], s, one - co, qv, X)
                 p = parent[link]
                 identity = p < 0 and not has_root
                 P = T[b, p] if p >= 0 else T_root[b]
