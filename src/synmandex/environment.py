@@ -56,6 +56,7 @@ class DoctorReport:
     render_backend: RenderBackend | None
     render_errors: dict[str, str]
     assets_dir: str | None
+    allocator: str = "not configured"  # synmandex.allocator: "applied" or why not
 
     def to_json_dict(self) -> dict[str, object]:
         """The JSON layout of ``synmandex doctor --json``."""
@@ -65,6 +66,7 @@ class DoctorReport:
             "render_backend": self.render_backend,
             "render_errors": self.render_errors,
             "assets_dir": self.assets_dir,
+            "allocator": self.allocator,
         }
 
 
@@ -73,7 +75,7 @@ def library_versions() -> dict[str, str]:
     from importlib.metadata import PackageNotFoundError, version
 
     out = {"python": platform.python_version()}
-    for dist in ("synmandex", "torch", "mujoco", "numpy", "scipy", "trimesh", "libigl", "coacd"):
+    for dist in ("synmandex", "torch", "mujoco", "numba", "numpy", "scipy", "trimesh", "libigl", "coacd"):
         try:
             out[dist] = version(dist)
         except PackageNotFoundError:
@@ -161,11 +163,15 @@ def doctor(check_render: bool = True) -> DoctorReport:
     errors: dict[str, str] = {}
     if check_render:
         backend, errors = find_render_backend()
+    from synmandex.allocator import allocator_settings
+
     assets = find_assets_dir()
+    alloc = allocator_settings()
     return DoctorReport(
         versions=library_versions(),
         torch_device=torch_device(),
         render_backend=backend,
         render_errors=errors,
         assets_dir=str(assets) if assets else None,
+        allocator="not configured" if alloc is None else alloc.reason,
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import platform
 from pathlib import Path
 
 import pytest
@@ -25,7 +26,10 @@ def test_unknown_command_is_usage_error(capsys: pytest.CaptureFixture[str]) -> N
 def test_doctor_json_keys_and_render(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["doctor", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert {"versions", "torch_device", "render_backend", "assets_dir"} <= set(report)
+    assert {"versions", "torch_device", "render_backend", "assets_dir", "allocator"} <= set(report)
+    if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":  # the CLI configured it
+        assert report["allocator"] == "applied"
+    assert report["versions"]["numba"] != "missing"
     assert report["versions"]["torch"].startswith("2.13.0")
     assert report["versions"]["synmandex"] == __version__
     assert report["torch_device"]["default"] in ("cpu", "cuda")

@@ -44,3 +44,4 @@ def register(app: typer.Typer) -> None:
                 "    install Mesa: apt-get install libegl1 libgl1-mesa-dri (egl) or libosmesa6 (osmesa)"
             )
         typer.echo(f"  assets        {report.assets_dir or 'not found (set $SYNMANDEX_ASSETS)'}")
+        typer.echo(f"  allocator     {report.allocator} (synmandex.allocator)")
