@@ -188,3 +188,61 @@ def test_arm_arm_term_rescues_clashing_pairs() -> None:
                  torch.Generator().manual_seed(0))  # fmt: skip
     assert bool(a.valid[0])
     assert torch.equal(a.arms[0].q_arm, b.arms[0].q_arm)
+
+
+def _count_rows(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """Patch the solver's evaluation to record how many rows each call evaluates."""
+    import synmandex.arm.ik as ik_mod
+
+    calls: list[int] = []
+    inner = ik_mod._evaluate
+
+    def counted(*args: object) -> object:
+        calls.append(int(args[-1].shape[0]))  # type: ignore[attr-defined]
+        return inner(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(ik_mod, "_evaluate", counted)
+    return calls
+
+
+def test_seed_pruning_keeps_the_best_solution(monkeypatch: pytest.MonkeyPatch) -> None:
+    # bimanual side grasps of boxes 8-12 cm thick above the table: per candidate 10 seeds
+    # per arm, of which the closed-form branches that hit the table stay far costlier
+    cases = [_close_palms(h) for h in (0.04, 0.05, 0.06)]
+    arms, cfg = cases[0][0], cases[0][3]
+    T = [torch.cat([c[1][h] for c in cases]) for h in range(2)]
+    q = [torch.cat([c[2][h] for c in cases]) for h in range(2)]
+    scene = SceneGeometry(cfg.layout.table_height)
+    rows = _count_rows(monkeypatch)
+    out = {}
+    for ratio in (math.inf, IKConfig().seed_prune_ratio):
+        rows.clear()
+        ik = dataclasses.replace(cfg.ik, seed_prune_ratio=ratio)
+        res = solve_ik(build_ik_problem(arms, T, q, scene, ik), torch.Generator().manual_seed(0))
+        out[ratio] = (res, sum(rows))
+    (full, n_full), (pruned, n_pruned) = out[math.inf], out[IKConfig().seed_prune_ratio]
+    assert bool(full.valid.all())
+    assert torch.equal(full.valid, pruned.valid)
+    for a, b in zip(full.arms, pruned.arms, strict=True):
+        # the same seed kept, on the same iterates (batched kernels round a little differently
+        # for another number of rows)
+        assert float((a.q_arm - b.q_arm).abs().max()) < 1e-8
+        assert float((a.q_hand - b.q_hand).abs().max()) < 1e-8
+    assert n_pruned < 0.6 * n_full  # fewer row evaluations
+
+
+def test_solver_stops_when_the_projected_step_is_tiny(arm: ArmHand, monkeypatch: pytest.MonkeyPatch) -> None:
+    # the pre-grasp case: fingers at the open pose, whose joints sit on their limits, so the
+    # raw step keeps pointing out of the limits while the projected one vanishes
+    _, T, _ = _targets(arm, 4, 10)
+    q_open = arm.hand.q_open[None].expand(4, -1).clone()
+    local = IKConfig(analytic_seeds=False, random_seeds=0, lambda_coll=0.0)
+    init = arm.analytic_ik(T).q[:, :1]  # (B, 1, 6)
+    prob = build_ik_problem([arm], [T], [q_open], FAR, local)
+    first = solve_ik(prob, None, [init])
+    assert bool(first.valid.all())
+    rows = _count_rows(monkeypatch)
+    again = solve_ik(prob, None, [first.arms[0].q_arm[:, None]])
+    # started at the solution: one evaluation of the start, a few steps, the exact re-evaluation
+    assert len(rows) <= 8 < local.iterations
+    assert float((again.arms[0].q_arm - first.arms[0].q_arm).abs().max()) < 1e-5

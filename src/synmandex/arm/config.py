@@ -104,7 +104,9 @@ class IKConfig(Config):
     over the 6 arm joints and (mode ``geort``) hand-joint offsets ``|dtheta| <= hand_delta_max``
     from the grasp's joints; mode ``wrist`` fixes the hand joints and drops the keypoint term.
     Seeds: the closed-form branches of the wrist target plus ``random_seeds`` uniform draws.
-    Iterations stop early once every step is below ``step_tol`` (rad) in every joint.
+    A problem stops early once its step (after projection onto the joint limits) is below
+    ``step_tol`` (rad) in every joint; the seeds of a candidate that cost more than
+    ``seed_prune_ratio`` times its best converged valid seed stop as well (``math.inf``: never).
     With two arms and ``arm_arm_objective``, a seed pair that is valid but for the arms
     overlapping is solved again on both objectives plus ``lambda_coll sum relu(arm_arm_margin
     - d_ij)^2`` over the arms' capsule pairs (``docs/arm.md``, GeoRT-IK step 5).
@@ -132,6 +134,7 @@ class IKConfig(Config):
     max_penetration_m: float = 0.002
     max_limit_slack: float = 1e-6
     step_tol: float = 1e-6
+    seed_prune_ratio: float = 100.0
     arm_arm_objective: bool = True
     arm_arm_margin: float = 0.0
 
@@ -141,6 +144,11 @@ class IKConfig(Config):
             raise ConfigError(f"random_seeds must be an integer >= 0, got random_seeds={self.random_seeds!r}")
         if not (isinstance(self.iterations, int) and self.iterations >= 1):
             raise ConfigError(f"iterations must be an integer >= 1, got iterations={self.iterations!r}")
+        if not self.seed_prune_ratio > 1.0:
+            raise ConfigError(
+                f"seed_prune_ratio must exceed 1 (math.inf: never prune), got "
+                f"seed_prune_ratio={self.seed_prune_ratio!r}"
+            )
         for name in ("damping", "step_tol", "max_wrist_pos_m", "max_wrist_rot_deg", "max_keypoint_m"):
             require_positive(name, getattr(self, name))
         for name in (

@@ -18,7 +18,9 @@ are small (``hand_delta_max``). :func:`solve_ik` then runs damped Gauss-Newton
    as ``J^T J`` and ``J^T r``;
 3. step ``(J^T J + mu (I + diag J^T J)) dx = -J^T r``, accepted where the cost falls (``mu``
    shrinks) and refused elsewhere (``mu`` grows); joints are projected onto their limits;
-   the loop stops early once every step is below ``step_tol``;
+   a problem stops once its projected step is below ``step_tol`` at small damping (converged)
+   or its damping reaches 1e6 (stalled); with several seeds per candidate, the seeds that cost
+   more than ``seed_prune_ratio`` times the candidate's converged valid seed stop too;
 4. per candidate the valid seed of lowest cost is kept; with two arms every pair of seeds is
    scored and pairs whose arms come closer than ``-max_penetration_m`` (arm capsules plus the
    palm's) are penalised (:func:`_pick_pairs`: the exact argmin, visiting pairs in score order);
@@ -427,6 +429,10 @@ def _solve_arm(
     eye = torch.eye(n, dtype=x.dtype, device=x.device)
     active = torch.arange(P, device=x.device)  # problems still moving
     per_row = scene.T_world_object is not None and scene.T_world_object.ndim == 3
+    geort = cfg.mode == "geort"
+    prune = S > 1 and math.isfinite(cfg.seed_prune_ratio)
+    # per candidate the cost of its best seed that converged and passes the seed checks
+    c_ref = torch.full((B,), math.inf, dtype=x.dtype, device=x.device)
     for _ in range(cfg.iterations):
         tgA = _rows(tgP, active)
         sceneA = dataclasses.replace(scene, T_world_object=scene.T_world_object[active]) if per_row else scene  # type: ignore[index]
@@ -434,6 +440,7 @@ def _solve_arm(
         Am = JtJ + muA[:, None, None] * (eye + torch.diag_embed(torch.diagonal(JtJ, dim1=1, dim2=2)))
         step = torch.linalg.solve(Am, -g[..., None])[..., 0]  # (A, n)
         x_new = _project(arm, tgA, cfg, x[active] + step)
+        moved = (x_new - x[active]).abs().amax(1)  # the step after projection onto the limits
         ev_new = _evaluate(arm, tgA, sceneA, cfg, x_new)
         cost_new = (ev_new.residual**2).sum(1)
         better = cost_new < cost[active]
@@ -445,11 +452,24 @@ def _solve_arm(
         mu_new = torch.where(better, muA * 0.3, muA * 10.0).clamp(1e-9, 1e6)
         mu[active] = mu_new
         # done: a tiny step at small damping (converged) or the damping at its cap (stalled)
-        done = ((step.abs().amax(1) < cfg.step_tol) & (mu_new <= 1e-2)) | (mu_new >= 1e6)
+        converged = (moved < cfg.step_tol) & (mu_new <= 1e-2)
+        done = converged | (mu_new >= 1e6)
+        if prune:
+            # seeds of a candidate whose converged valid seed costs ``seed_prune_ratio`` times
+            # less stop here (their state so far is kept): they are not going to be picked
+            conv = active[converged]
+            conv = conv[_seed_ok(_rows_eval(ev, conv), cfg, geort)]
+            c_ref.scatter_reduce_(0, conv // S, cost[conv], "amin")
+            done |= cost[active] > cfg.seed_prune_ratio * c_ref[active // S]
         active = active[~done]
         if active.numel() == 0:
             break
     return x.reshape(B, S, n), ev
+
+
+def _rows_eval(ev: _Eval, idx: torch.Tensor) -> _Eval:
+    """The rows ``idx`` of an evaluation."""
+    return _Eval(*(getattr(ev, f.name)[idx] for f in dataclasses.fields(ev)))
 
 
 def _seed_ok(ev: _Eval, cfg: IKConfig, geort: bool) -> torch.Tensor:
