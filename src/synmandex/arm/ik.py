@@ -259,18 +259,19 @@ def _evaluate(arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig,
     T = fk.T_world_wrist  # (P, 4, 4)
     Tt = tg.T_world_wrist  # (P, 4, 4)
     ones6 = x.new_ones(1, 6)
-    rows: list[torch.Tensor] = []
-    JtJ = x.new_zeros(P, n, n)
-    Jtr = x.new_zeros(P, n)
+    rows: list[torch.Tensor] = []  # every residual block, in order
+    arm_r: list[torch.Tensor] = []  # the blocks that only the arm joints move
+    arm_J: list[torch.Tensor] = []
+    full: list[tuple[torch.Tensor, torch.Tensor]] = []  # blocks moved by the hand joints too
 
     def add(r: torch.Tensor, Ja: torch.Tensor, Jh: torch.Tensor | None = None) -> None:
         """Residual block r (P, k) with Jacobian [Ja (P, k, 6), Jh (P, k, n - 6) or 0]."""
         rows.append(r)
-        Jb = (
-            Ja if n == 6 else torch.cat([Ja, Jh if Jh is not None else Ja.new_zeros(P, r.shape[1], n - 6)], 2)
-        )
-        JtJ.add_(Jb.transpose(1, 2) @ Jb)  # (P, n, n)
-        Jtr.add_((Jb.transpose(1, 2) @ r[..., None])[..., 0])  # (P, n)
+        if Jh is None or n == 6:
+            arm_r.append(r)
+            arm_J.append(Ja)
+        else:
+            full.append((r, torch.cat([Ja, Jh], 2)))  # (P, k), (P, k, n)
 
     dp = T[:, :3, 3] - Tt[:, :3, 3]  # (P, 3)
     add(dp, _point_jac(z, o, T[:, None, :3, 3], None)[:, 0])
@@ -327,14 +328,26 @@ def _evaluate(arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig,
         act = (m - d_obj > 0).to(x.dtype)
         add(wc * torch.relu(m - d_obj), -wc * act[..., None] * Jd)
         obj = d_obj.min(1).values
-    eye6 = torch.eye(6, dtype=x.dtype, device=x.device).expand(P, 6, 6)
+    # normal equations: the arm-only blocks as one (P, m, 6) product into the arm corner, the
+    # blocks with hand columns in full, the regularisers (Jacobian sqrt(lambda) I) on the diagonal
+    Ra, JA = torch.cat(arm_r, 1), torch.cat(arm_J, 1)  # (P, m), (P, m, 6)
+    JtJ = x.new_zeros(P, n, n)
+    Jtr = x.new_zeros(P, n)
+    for r, Jb in full:
+        JtJ.add_(Jb.transpose(1, 2) @ Jb)  # (P, n, n)
+        Jtr.add_((Jb.transpose(1, 2) @ r[..., None])[..., 0])  # (P, n)
+    JtJ[:, :6, :6] += JA.transpose(1, 2) @ JA  # (P, 6, 6)
+    Jtr[:, :6] += (JA.transpose(1, 2) @ Ra[..., None])[..., 0]
     wg = math.sqrt(cfg.lambda_reg)
-    add(wg * (q_arm - arm.q_home.to(x)), wg * eye6)
+    rows.append(wg * (q_arm - arm.q_home.to(x)))
+    Jtr[:, :6] += wg * rows[-1]
+    diag = torch.full((n,), cfg.lambda_reg, dtype=x.dtype, device=x.device)
     if geort:
-        J = n - 6
         wh = math.sqrt(cfg.lambda_hand)
-        eyeh = torch.eye(J, dtype=x.dtype, device=x.device).expand(P, J, J)
-        add(wh * x[:, 6:], x.new_zeros(P, J, 6), wh * eyeh)
+        rows.append(wh * x[:, 6:])
+        Jtr[:, 6:] += wh * rows[-1]
+        diag[6:] = cfg.lambda_hand
+    JtJ.diagonal(dim1=1, dim2=2).add_(diag)
     return _Eval(
         torch.cat(rows, 1), JtJ, Jtr, dp.norm(dim=1), dR.norm(dim=1), dk.norm(dim=-1).mean(1), table, obj
     )
