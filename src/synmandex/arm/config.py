@@ -134,7 +134,7 @@ class IKConfig(Config):
     max_penetration_m: float = 0.002
     max_limit_slack: float = 1e-6
     step_tol: float = 1e-6
-    seed_prune_ratio: float = 100.0
+    seed_prune_ratio: float = 3.0
     arm_arm_objective: bool = True
     arm_arm_margin: float = 0.0
 
