@@ -120,6 +120,8 @@ def test_bad_inputs(arm: ArmHand) -> None:
 
     with pytest.raises(ConfigError, match="needs seeds"):
         solve_ik(build_ik_problem([arm], [T], [qh], FAR, IKConfig(analytic_seeds=False, random_seeds=0)))
+    with pytest.raises(ConfigError, match="seed_prune_ratio must exceed 1"):
+        IKConfig(seed_prune_ratio=1.0)
     with pytest.raises(UnknownNameError, match="known: geort, wrist"):
         dataclasses.replace(IKConfig(), mode="cuRobo")  # type: ignore[arg-type]
 
