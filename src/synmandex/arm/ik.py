@@ -18,7 +18,9 @@ are small (``hand_delta_max``). :func:`solve_ik` then runs damped Gauss-Newton
    as ``J^T J`` and ``J^T r``;
 3. step ``(J^T J + mu (I + diag J^T J)) dx = -J^T r``, accepted where the cost falls (``mu``
    shrinks) and refused elsewhere (``mu`` grows); joints are projected onto their limits;
-   the loop stops early once every step is below ``step_tol``;
+   a problem stops once its projected step is below ``step_tol`` at small damping (converged)
+   or its damping reaches 1e6 (stalled); with several seeds per candidate, the seeds that cost
+   more than ``seed_prune_ratio`` times the candidate's converged valid seed stop too;
 4. per candidate the valid seed of lowest cost is kept; with two arms every pair of seeds is
    scored and pairs whose arms come closer than ``-max_penetration_m`` (arm capsules plus the
    palm's) are penalised (:func:`_pick_pairs`: the exact argmin, visiting pairs in score order);
@@ -257,18 +259,19 @@ def _evaluate(arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig,
     T = fk.T_world_wrist  # (P, 4, 4)
     Tt = tg.T_world_wrist  # (P, 4, 4)
     ones6 = x.new_ones(1, 6)
-    rows: list[torch.Tensor] = []
-    JtJ = x.new_zeros(P, n, n)
-    Jtr = x.new_zeros(P, n)
+    rows: list[torch.Tensor] = []  # every residual block, in order
+    arm_r: list[torch.Tensor] = []  # the blocks that only the arm joints move
+    arm_J: list[torch.Tensor] = []
+    full: list[tuple[torch.Tensor, torch.Tensor]] = []  # blocks moved by the hand joints too
 
     def add(r: torch.Tensor, Ja: torch.Tensor, Jh: torch.Tensor | None = None) -> None:
         """Residual block r (P, k) with Jacobian [Ja (P, k, 6), Jh (P, k, n - 6) or 0]."""
         rows.append(r)
-        Jb = (
-            Ja if n == 6 else torch.cat([Ja, Jh if Jh is not None else Ja.new_zeros(P, r.shape[1], n - 6)], 2)
-        )
-        JtJ.add_(Jb.transpose(1, 2) @ Jb)  # (P, n, n)
-        Jtr.add_((Jb.transpose(1, 2) @ r[..., None])[..., 0])  # (P, n)
+        if Jh is None or n == 6:
+            arm_r.append(r)
+            arm_J.append(Ja)
+        else:
+            full.append((r, torch.cat([Ja, Jh], 2)))  # (P, k), (P, k, n)
 
     dp = T[:, :3, 3] - Tt[:, :3, 3]  # (P, 3)
     add(dp, _point_jac(z, o, T[:, None, :3, 3], None)[:, 0])
@@ -325,14 +328,26 @@ def _evaluate(arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig,
         act = (m - d_obj > 0).to(x.dtype)
         add(wc * torch.relu(m - d_obj), -wc * act[..., None] * Jd)
         obj = d_obj.min(1).values
-    eye6 = torch.eye(6, dtype=x.dtype, device=x.device).expand(P, 6, 6)
+    # normal equations: the arm-only blocks as one (P, m, 6) product into the arm corner, the
+    # blocks with hand columns in full, the regularisers (Jacobian sqrt(lambda) I) on the diagonal
+    Ra, JA = torch.cat(arm_r, 1), torch.cat(arm_J, 1)  # (P, m), (P, m, 6)
+    JtJ = x.new_zeros(P, n, n)
+    Jtr = x.new_zeros(P, n)
+    for r, Jb in full:
+        JtJ.add_(Jb.transpose(1, 2) @ Jb)  # (P, n, n)
+        Jtr.add_((Jb.transpose(1, 2) @ r[..., None])[..., 0])  # (P, n)
+    JtJ[:, :6, :6] += JA.transpose(1, 2) @ JA  # (P, 6, 6)
+    Jtr[:, :6] += (JA.transpose(1, 2) @ Ra[..., None])[..., 0]
     wg = math.sqrt(cfg.lambda_reg)
-    add(wg * (q_arm - arm.q_home.to(x)), wg * eye6)
+    rows.append(wg * (q_arm - arm.q_home.to(x)))
+    Jtr[:, :6] += wg * rows[-1]
+    diag = torch.full((n,), cfg.lambda_reg, dtype=x.dtype, device=x.device)
     if geort:
-        J = n - 6
         wh = math.sqrt(cfg.lambda_hand)
-        eyeh = torch.eye(J, dtype=x.dtype, device=x.device).expand(P, J, J)
-        add(wh * x[:, 6:], x.new_zeros(P, J, 6), wh * eyeh)
+        rows.append(wh * x[:, 6:])
+        Jtr[:, 6:] += wh * rows[-1]
+        diag[6:] = cfg.lambda_hand
+    JtJ.diagonal(dim1=1, dim2=2).add_(diag)
     return _Eval(
         torch.cat(rows, 1), JtJ, Jtr, dp.norm(dim=1), dR.norm(dim=1), dk.norm(dim=-1).mean(1), table, obj
     )
@@ -427,6 +442,10 @@ def _solve_arm(
     eye = torch.eye(n, dtype=x.dtype, device=x.device)
     active = torch.arange(P, device=x.device)  # problems still moving
     per_row = scene.T_world_object is not None and scene.T_world_object.ndim == 3
+    geort = cfg.mode == "geort"
+    prune = S > 1 and math.isfinite(cfg.seed_prune_ratio)
+    # per candidate the cost of its best seed that converged and passes the seed checks
+    c_ref = torch.full((B,), math.inf, dtype=x.dtype, device=x.device)
     for _ in range(cfg.iterations):
         tgA = _rows(tgP, active)
         sceneA = dataclasses.replace(scene, T_world_object=scene.T_world_object[active]) if per_row else scene  # type: ignore[index]
@@ -434,6 +453,7 @@ def _solve_arm(
         Am = JtJ + muA[:, None, None] * (eye + torch.diag_embed(torch.diagonal(JtJ, dim1=1, dim2=2)))
         step = torch.linalg.solve(Am, -g[..., None])[..., 0]  # (A, n)
         x_new = _project(arm, tgA, cfg, x[active] + step)
+        moved = (x_new - x[active]).abs().amax(1)  # the step after projection onto the limits
         ev_new = _evaluate(arm, tgA, sceneA, cfg, x_new)
         cost_new = (ev_new.residual**2).sum(1)
         better = cost_new < cost[active]
@@ -445,11 +465,24 @@ def _solve_arm(
         mu_new = torch.where(better, muA * 0.3, muA * 10.0).clamp(1e-9, 1e6)
         mu[active] = mu_new
         # done: a tiny step at small damping (converged) or the damping at its cap (stalled)
-        done = ((step.abs().amax(1) < cfg.step_tol) & (mu_new <= 1e-2)) | (mu_new >= 1e6)
+        converged = (moved < cfg.step_tol) & (mu_new <= 1e-2)
+        done = converged | (mu_new >= 1e6)
+        if prune:
+            # seeds of a candidate whose converged valid seed costs ``seed_prune_ratio`` times
+            # less stop here (their state so far is kept): they are not going to be picked
+            conv = active[converged]
+            conv = conv[_seed_ok(_rows_eval(ev, conv), cfg, geort)]
+            c_ref.scatter_reduce_(0, conv // S, cost[conv], "amin")
+            done |= cost[active] > cfg.seed_prune_ratio * c_ref[active // S]
         active = active[~done]
         if active.numel() == 0:
             break
     return x.reshape(B, S, n), ev
+
+
+def _rows_eval(ev: _Eval, idx: torch.Tensor) -> _Eval:
+    """The rows ``idx`` of an evaluation."""
+    return _Eval(*(getattr(ev, f.name)[idx] for f in dataclasses.fields(ev)))
 
 
 def _seed_ok(ev: _Eval, cfg: IKConfig, geort: bool) -> torch.Tensor:
