@@ -11,7 +11,8 @@ surface points (normals are made when read); ``*_with_normals_*`` rows read the 
 ``*_reference_ms`` rows time the reference kernels (``collision.union_signed_distance``,
 ``collision.capsule_capsule_distance``) on the same inputs, for the speed-up. ``*_cpu_ms``
 rows are the best process CPU time of the same call (on a shared machine the wall time also
-counts the time other processes hold the core); ``load`` is ``os.getloadavg()`` at the start.
+counts the time other processes hold the core); ``*_median_ms`` the median wall time of the
+acceptance row's ``--repeats`` calls (default 10); ``load`` is ``os.getloadavg()`` at the start.
 """
 
 from __future__ import annotations
@@ -35,7 +36,21 @@ def best_of_cpu(fn: Callable[[], object], repeats: int = 10) -> float:
     return best_of(fn, repeats=repeats, clock=time.process_time)
 
 
-def fk_surface_self(hand: HandModel, results: dict[str, object], prefix: str, gen: torch.Generator) -> None:
+def wall_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """(best, median) wall ms of ``fn`` over ``repeats`` calls after one warm-up."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    times.sort()
+    return round(1e3 * times[0], 3), round(1e3 * times[len(times) // 2], 3)
+
+
+def fk_surface_self(
+    hand: HandModel, results: dict[str, object], prefix: str, gen: torch.Generator, repeats: int = 10
+) -> None:
     """The acceptance figure: FK + surface points + self-collision, B = 240 and 1024."""
     for B in (240, 1024):
         q = hand.sample_q(B, gen, dtype=torch.float32)
@@ -66,7 +81,7 @@ def fk_surface_self(hand: HandModel, results: dict[str, object], prefix: str, ge
                     "self_collision": lambda fk=fk: hand.self_collision_distance(fk),
                 }
                 results[f"{key}_parts_cpu_ms"] = {
-                    k: round(1e3 * best_of_cpu(f, repeats=10), 3) for k, f in parts.items()
+                    k: round(1e3 * best_of_cpu(f, repeats=repeats), 3) for k, f in parts.items()
                 }
 
         def fwd_normals(q: torch.Tensor = q, T: torch.Tensor = T) -> None:
@@ -75,8 +90,8 @@ def fk_surface_self(hand: HandModel, results: dict[str, object], prefix: str, ge
                 hand.surface_points(fk).normals  # noqa: B018 - made when read
                 hand.self_collision_distance(fk)
 
-        results[f"{key}_ms"] = round(1e3 * best_of(fwd, repeats=10), 3)
-        results[f"{key}_cpu_ms"] = round(1e3 * best_of_cpu(fwd, repeats=10), 3)
+        results[f"{key}_ms"], results[f"{key}_median_ms"] = wall_ms(fwd, repeats)
+        results[f"{key}_cpu_ms"] = round(1e3 * best_of_cpu(fwd, repeats=repeats), 3)
         results[f"{key}_with_normals_ms"] = round(1e3 * best_of(fwd_normals, repeats=10), 3)
         results[f"{key}_with_normals_cpu_ms"] = round(1e3 * best_of_cpu(fwd_normals, repeats=10), 3)
         results[f"{key}_fwd_bwd_ms"] = round(1e3 * best_of(fwd_bwd, repeats=5), 3)
@@ -89,6 +104,9 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument(
         "--acceptance-only", action="store_true", help="only FK + surface points + self-collision"
+    )
+    parser.add_argument(
+        "--repeats", type=int, default=10, help="calls per acceptance row (best and median reported)"
     )
     parser.add_argument(
         "--default-malloc",
@@ -110,9 +128,11 @@ def main() -> None:
         "load": [round(x, 2) for x in os.getloadavg()],
     }
     gen = torch.Generator().manual_seed(0)
-    fk_surface_self(hand, results, "", gen)
+    fk_surface_self(hand, results, "", gen, args.repeats)
     # the same with the eager torch self-collision kernels instead of the fused numba ones
-    fk_surface_self(get_hand("xhand_right", HandConfig(kernels="torch")), results, "torch_kernels_", gen)
+    fk_surface_self(
+        get_hand("xhand_right", HandConfig(kernels="torch")), results, "torch_kernels_", gen, args.repeats
+    )
     if args.compiled:
         compiled = get_hand("xhand_right", HandConfig(compile=True))
         t0 = time.perf_counter()
