@@ -249,12 +249,15 @@ def test_threaded_chunks_equal_one_thread(
             with torch.inference_mode():
                 fk = hand.forward_kinematics(q, T0)
                 sp = hand.surface_points(fk)
+                noise = torch.randn(37, 64, 3, generator=torch.Generator().manual_seed(5), dtype=q.dtype)
+                x = fk.keypoints[:, :1] + 0.03 * noise  # query points around the palm
                 return [
                     fk.T_world_link,
                     fk.keypoints,
                     sp.points,
                     sp.normals,
                     hand.self_collision_distance(fk),
+                    hand.signed_distance(fk, x),
                 ]
         qq, TT = q.clone().requires_grad_(True), T0.clone().requires_grad_(True)
         fk = hand.forward_kinematics(qq, TT)
@@ -276,7 +279,7 @@ def test_threaded_chunks_equal_one_thread(
         chunked = run()
     finally:
         torch.set_num_threads(threads)
-    n_values = 5 if inference else 4
+    n_values = 6 if inference else 4
     for k, (a, b) in enumerate(zip(one, chunked, strict=True)):
         tol = 0.0 if k < n_values else 1e-12
         torch.testing.assert_close(a, b, atol=tol, rtol=0)
@@ -320,3 +323,52 @@ def test_threaded_kernels_after_fork(gen: torch.Generator, monkeypatch: pytest.M
         torch.set_num_threads(threads)
     assert done, "the forked child did not finish within 60 s (deadlocked thread pool?)"
     assert os.waitstatus_to_exitcode(status) == 0
+
+
+def test_fused_nearest_capsule_matches_torch_selection(gen: torch.Generator) -> None:
+    """fused.nearest_capsule picks the same capsule as the torch selection (float64, random
+    capsules incl. a sphere, points inside and outside), and union_signed_distance_fast with
+    it equals the reference kernel in value and gradient."""
+    B, C, Q = 4, 9, 300
+    a = torch.randn(B, C, 3, generator=gen, dtype=torch.float64) * 0.04 + torch.tensor([0.3, -0.2, 0.8])
+    b = a + torch.randn(B, C, 3, generator=gen, dtype=torch.float64) * 0.03
+    b[:, 0] = a[:, 0]  # a sphere
+    r = torch.rand(C, generator=gen, dtype=torch.float64) * 0.01 + 0.005
+    x = a.mean(1, keepdim=True) + torch.randn(B, Q, 3, generator=gen, dtype=torch.float64) * 0.05
+    idx = fused.nearest_capsule(x, a, b, r)
+    torch.testing.assert_close(idx, col._nearest_capsule_torch(x, a, b, r), atol=0, rtol=0)
+    caps = col.Capsules(a.requires_grad_(True), b.requires_grad_(True), r, torch.zeros(C, dtype=torch.long))
+    xx = x.clone().requires_grad_(True)
+    fast = col.union_signed_distance_fast(xx, caps, fused.nearest_capsule)
+    ref = col.union_signed_distance(xx, caps)
+    assert (ref < 0).any()
+    assert (ref > 0).any()
+    torch.testing.assert_close(fast, ref, atol=1e-12, rtol=0)
+    w = torch.linspace(0.5, 1.5, fast.numel(), dtype=fast.dtype).reshape(fast.shape)
+    g_fast = torch.autograd.grad((fast * w).sum(), (xx, caps.a, caps.b))
+    g_ref = torch.autograd.grad((ref * w).sum(), (xx, caps.a, caps.b))
+    for gf, gr in zip(g_fast, g_ref, strict=True):
+        torch.testing.assert_close(gf, gr, atol=1e-10, rtol=0)
+    assert fused.nearest_capsule(x[:, :0], a, b, r).shape == (B, 0)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_hand_signed_distance_fused_equals_torch_path(dtype: torch.dtype, gen: torch.Generator) -> None:
+    """HandModel.signed_distance with the numba selection vs kernels='torch': values and the
+    gradients in q and the query points."""
+    fast, slow = get_hand("xhand_right"), get_hand("xhand_right", HandConfig(kernels="torch"))
+    B, Q = 6, 200
+    q = fast.sample_q(B, gen, dtype=dtype)
+    T = torch.eye(4, dtype=dtype).repeat(B, 1, 1)
+    T[:, :3, 3] = torch.tensor([0.0, 0.0, 0.8], dtype=dtype)
+    x = T[:, None, :3, 3] + (torch.randn(B, Q, 3, generator=gen, dtype=torch.float64) * 0.05).to(dtype)
+    outs = []
+    for hand in (fast, slow):
+        qq, xx = q.clone().requires_grad_(True), x.clone().requires_grad_(True)
+        d = hand.signed_distance(hand.forward_kinematics(qq, T), xx)
+        g = torch.autograd.grad(d.clamp(max=0.01).sum(), (qq, xx))
+        outs.append((d.detach(), *g))
+    assert (outs[1][0] < 0).any()
+    tol = 2e-6 if dtype == torch.float32 else 1e-12
+    for a, b in zip(outs[0], outs[1], strict=True):
+        torch.testing.assert_close(a, b, atol=100 * tol, rtol=0)

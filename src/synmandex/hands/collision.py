@@ -11,6 +11,7 @@ except at exact ties of ``min`` and exact contact of two axes.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -203,7 +204,11 @@ def capsules_signed_distance_np(x: np.ndarray, a: np.ndarray, b: np.ndarray, r: 
 # fewer (B, Q, C) intermediates; tests compare them in float64, gradients included.
 
 
-def union_signed_distance_fast(x: torch.Tensor, caps: Capsules) -> torch.Tensor:
+def union_signed_distance_fast(
+    x: torch.Tensor,
+    caps: Capsules,
+    nearest: Callable[[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
+) -> torch.Tensor:
     """:func:`union_signed_distance` by selection, then an exact distance to one capsule.
 
     Steps:
@@ -219,16 +224,34 @@ def union_signed_distance_fast(x: torch.Tensor, caps: Capsules) -> torch.Tensor:
        (B, Q, 3) tensors only, so the backward pass never touches (B, C, Q).
 
     Values and gradients equal the reference's except at exact ties of the minimum.
+    ``nearest(x, a, b, radius) -> (B, Q) long`` replaces steps 1-2 (the fused numba kernel
+    :func:`synmandex.hands.fused.nearest_capsule` on CPU tensors).
 
     Args:
         x: (B, Q, 3) query points.
         caps: capsules with (B, C, 3) endpoints and (C,) radii, in ``x``'s frame.
+        nearest: optional selection kernel (above).
 
     Returns:
         (B, Q) signed distances, negative inside.
     """
     a, b, r = caps.a, caps.b, caps.radius
     B, Q, _ = x.shape
+    idx = _nearest_capsule_torch(x, a, b, r) if nearest is None else nearest(x, a, b, r)  # (B, Q)
+    gi = idx[..., None].expand(B, Q, 3)  # (B, Q, 3)
+    a_sel = torch.gather(a, 1, gi)  # (B, Q, 3)
+    ab_sel = torch.gather(b, 1, gi) - a_sel  # (B, Q, 3)
+    ap = x - a_sel  # (B, Q, 3)
+    denom = (ab_sel * ab_sel).sum(-1).clamp_min(1e-12)  # (B, Q)
+    t_sel = ((ap * ab_sel).sum(-1) / denom).clamp(0.0, 1.0)  # (B, Q)
+    return _safe_norm(ap - t_sel[..., None] * ab_sel) - r[idx]  # (B, Q)
+
+
+def _nearest_capsule_torch(
+    x: torch.Tensor, a: torch.Tensor, b: torch.Tensor, r: torch.Tensor
+) -> torch.Tensor:
+    """Steps 1-2 of :func:`union_signed_distance_fast`: (B, Q) long index of each point's
+    nearest capsule surface (no autograd)."""
     with torch.no_grad():
         centre = a.mean(dim=1, keepdim=True)  # (B, 1, 3)
         xc = x - centre  # (B, Q, 3)
@@ -259,13 +282,7 @@ def union_signed_distance_fast(x: torch.Tensor, caps: Capsules) -> torch.Tensor:
         m = w.amin(dim=1, keepdim=True)  # (B, 1, Q)
         rank = torch.arange(C, 0, -1, dtype=w.dtype, device=w.device)[None, :, None]  # (1, C, 1)
         idx = (C - torch.where(w <= m, rank, 0.0).amax(dim=1)).long()  # (B, Q)
-    gi = idx[..., None].expand(B, Q, 3)  # (B, Q, 3)
-    a_sel = torch.gather(a, 1, gi)  # (B, Q, 3)
-    ab_sel = torch.gather(b, 1, gi) - a_sel  # (B, Q, 3)
-    ap = x - a_sel  # (B, Q, 3)
-    denom = (ab_sel * ab_sel).sum(-1).clamp_min(1e-12)  # (B, Q)
-    t_sel = ((ap * ab_sel).sum(-1) / denom).clamp(0.0, 1.0)  # (B, Q)
-    return _safe_norm(ap - t_sel[..., None] * ab_sel) - r[idx]  # (B, Q)
+    return idx
 
 
 def capsule_pair_distance(

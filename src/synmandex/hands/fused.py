@@ -522,6 +522,43 @@ def _link_kernels() -> tuple[Any, ...]:  # noqa: C901 - numba kernels are nested
                     g_T[i + 4 * r + 2] += ga * az + gd * dz
                     g_T[i + 4 * r + 3] += ga
 
+    @numba.njit(cache=True, boundscheck=False, nogil=True, fastmath={"contract"})
+    def nearest_capsule_kernel(
+        xs: np.ndarray, a: np.ndarray, ab: np.ndarray, inv_ab2: np.ndarray, r: np.ndarray, idx: np.ndarray
+    ) -> None:  # pragma: no cover - compiled by numba
+        # xs (B, 3, Q) query points, batch-major with the points innermost; a, ab (B, C, 3)
+        # capsule start points and axes; inv_ab2 (B, C) 1 / max(|ab|^2, 1e-12); r (C,).
+        # Out: idx (B, Q) int64, the first capsule attaining min_c |x - a - t ab| - r_c with
+        # t = clamp((x - a).ab / |ab|^2, 0, 1). Per capsule one loop over the points that
+        # LLVM vectorises, then the running minimum.
+        B, _, Q = xs.shape
+        C = r.shape[0]
+        zero = xs.dtype.type(0.0)
+        one = xs.dtype.type(1.0)
+        best = np.empty(Q, xs.dtype)
+        row = np.empty(Q, xs.dtype)
+        for b in range(B):
+            x0, x1, x2 = xs[b, 0], xs[b, 1], xs[b, 2]
+            ib = idx[b]
+            for c in range(C):
+                a0, a1, a2 = a[b, c, 0], a[b, c, 1], a[b, c, 2]
+                d0, d1, d2 = ab[b, c, 0], ab[b, c, 1], ab[b, c, 2]
+                inv, rc = inv_ab2[b, c], r[c]
+                for i in range(Q):
+                    p0, p1, p2 = x0[i] - a0, x1[i] - a1, x2[i] - a2
+                    t = min(max((p0 * d0 + p1 * d1 + p2 * d2) * inv, zero), one)
+                    w0, w1, w2 = p0 - t * d0, p1 - t * d1, p2 - t * d2
+                    row[i] = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2) - rc
+                if c == 0:
+                    for i in range(Q):
+                        best[i] = row[i]
+                        ib[i] = 0
+                else:
+                    for i in range(Q):
+                        better = row[i] < best[i]
+                        best[i] = row[i] if better else best[i]
+                        ib[i] = c if better else ib[i]
+
     return (
         fk_forward,
         fk_backward,
@@ -529,6 +566,7 @@ def _link_kernels() -> tuple[Any, ...]:  # noqa: C901 - numba kernels are nested
         link_points_backward,
         capsule_axes_forward,
         capsule_axes_backward,
+        nearest_capsule_kernel,
     )
 
 
@@ -708,3 +746,32 @@ def capsule_axes(
     """
     a, d = _CapsuleAxes.apply(T_world_link, cap_link, a_link, d_link)  # type: ignore[no-untyped-call]
     return a, d
+
+
+def nearest_capsule(x: torch.Tensor, a: torch.Tensor, b: torch.Tensor, radius: torch.Tensor) -> torch.Tensor:
+    """(B, Q) long: each query point's nearest capsule surface (the first argmin over capsules
+    of ``|x - segment| - r``), no autograd; the selection step of
+    :func:`synmandex.hands.collision.union_signed_distance_fast` in one pass per capsule over
+    the points instead of ~12 torch passes over (B, C, Q).
+
+    Args:
+        x: (B, Q, 3) query points; a, b: (B, C, 3) capsule endpoints; radius: (C,). CPU, one dtype.
+    """
+    kernel = _link_kernels()[6]
+    with torch.no_grad():
+        xs = _np(x.transpose(1, 2))  # (B, 3, Q)
+        an = _np(a)
+        abn = np.ascontiguousarray(_np(b) - an)
+        inv = (1.0 / np.maximum((abn * abn).sum(-1), 1e-12)).astype(an.dtype)  # (B, C)
+        rn = _np(radius.to(a.dtype))
+        B, Q = x.shape[0], x.shape[1]
+        idx = np.empty((B, Q), np.int64)
+        if Q and rn.shape[0]:
+            map_chunks(
+                lambda b0, b1: kernel(xs[b0:b1], an[b0:b1], abn[b0:b1], inv[b0:b1], rn, idx[b0:b1]),
+                B,
+                num_chunks(B, Q * rn.shape[0]),
+            )
+        else:
+            idx.fill(0)
+        return torch.from_numpy(idx)

@@ -814,7 +814,8 @@ class HandModel:
         if not isinstance(x, torch.Tensor) or x.ndim != 3 or x.shape[0] != B or x.shape[2] != 3:
             shape = tuple(x.shape) if isinstance(x, torch.Tensor) else type(x).__name__
             raise ShapeError(f"x must have shape ({B}, Q, 3), got {shape}")
-        return col.union_signed_distance_fast(x, self.capsules(fk))  # (B, Q)
+        nearest = fused.nearest_capsule if self._fused(x) and x.dtype == fk.T_world_link.dtype else None
+        return col.union_signed_distance_fast(x, self.capsules(fk), nearest)  # (B, Q)
 
     def self_collision_distance(self, fk: HandFK) -> torch.Tensor:
         """Signed distance (B, pairs) between the link pairs in ``self_collision_pairs``.
