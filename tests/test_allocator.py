@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -38,8 +39,6 @@ print(json.dumps({"faults": (f1 - f0) / 20, "applied": bool(s and s.applied)}))
 
 
 def _probe(mode: str, env: dict[str, str] | None = None) -> dict[str, float]:
-    import os
-
     full = {**os.environ, **(env or {})}
     full.pop("MALLOC_MMAP_THRESHOLD_", None)
     full.pop("MALLOC_TRIM_THRESHOLD_", None)
@@ -71,7 +70,7 @@ def test_environment_switch_turns_it_off() -> None:
         capture_output=True,
         text=True,
         check=True,
-        env={**__import__("os").environ, allocator.ENV: "off"},
+        env={**os.environ, allocator.ENV: "off"},
     )
     assert "SYNMANDEX_MALLOC=off" in out.stdout
 

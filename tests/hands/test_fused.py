@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import time
+
 import pytest
 import torch
 
@@ -291,15 +294,12 @@ def test_chunk_bounds_cover_the_batch() -> None:
     assert fused.map_chunks(lambda b0, b1: b1 - b0, 10, 3) == [3, 3, 4]
 
 
-@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="needs os.fork")
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="needs os.fork")
 def test_threaded_kernels_after_fork(gen: torch.Generator, monkeypatch: pytest.MonkeyPatch) -> None:
     """A forked child (whose copy of the thread pool has no threads) still runs chunked kernels.
 
     torch stays on one thread (GNU OpenMP itself is not fork-safe); the kernels are made to use
     two chunks, so the parent's pool is started before the fork."""
-    import os
-    import time
-
     hand = get_hand("xhand_right")
     q = hand.sample_q(16, gen)
     monkeypatch.setattr(fused, "num_chunks", lambda B, work: 2)

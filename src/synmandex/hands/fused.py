@@ -571,7 +571,8 @@ def _link_kernels() -> tuple[Any, ...]:  # noqa: C901 - numba kernels are nested
 
 
 class FKArrays(NamedTuple):
-    """The numpy buffers of the fused FK for one dtype (:func:`fk_arrays`)."""
+    """The numpy buffers of the fused FK for one dtype (:func:`fk_arrays`), in the order the
+    FK kernels take them (they are passed as ``*arrays``)."""
 
     order: np.ndarray  # (L,) int64, parents before children
     parent: np.ndarray  # (L,) int64, -1 for the root
@@ -594,6 +595,13 @@ def fk_arrays(kin: KinematicBuffers, kp_link: torch.Tensor, kp_offset: torch.Ten
     )
 
 
+def _root_array(T_root: torch.Tensor | None, dtype: np.dtype[Any]) -> tuple[bool, np.ndarray]:
+    """(has_root, (B, 4, 4) root poses or a (1, 4, 4) placeholder the kernels do not read)."""
+    if T_root is None:
+        return False, np.zeros((1, 4, 4), dtype)
+    return True, _np(T_root)
+
+
 class _ForwardKinematics(torch.autograd.Function):
     """Link poses and keypoints from joints (and a root pose), forward and backward in numba."""
 
@@ -603,15 +611,13 @@ class _ForwardKinematics(torch.autograd.Function):
         fwd = _link_kernels()[0]
         qn = _np(q)
         B, L, N = qn.shape[0], arr.order.shape[0], arr.kp_link.shape[0]
-        has_root = T_root is not None
-        Tr = _np(T_root) if has_root else np.zeros((1, 4, 4), qn.dtype)
+        has_root, Tr = _root_array(T_root, qn.dtype)
         T = np.empty((B, L, 4, 4), qn.dtype)
         kp = np.empty((B, N, 3), qn.dtype)
 
         def run(b0: int, b1: int) -> None:
             Trc = Tr[b0:b1] if has_root else Tr
-            fwd(qn[b0:b1], Trc, has_root, arr.order, arr.parent, arr.joint_index, arr.basis, arr.kp_link,
-                arr.kp_offset, T[b0:b1], kp[b0:b1])  # fmt: skip
+            fwd(qn[b0:b1], Trc, has_root, *arr, T[b0:b1], kp[b0:b1])
 
         map_chunks(run, B, num_chunks(B, 4 * L))
         T_t = torch.from_numpy(T)
@@ -627,8 +633,7 @@ class _ForwardKinematics(torch.autograd.Function):
         bwd = _link_kernels()[1]
         qn, T = _np(q), T_t.numpy()
         B, L, N = qn.shape[0], arr.order.shape[0], arr.kp_link.shape[0]
-        has_root = T_root is not None
-        Tr = _np(T_root) if has_root else np.zeros((1, 4, 4), qn.dtype)
+        has_root, Tr = _root_array(T_root, qn.dtype)
         gT = _np(g_T.to(q.dtype)) if g_T is not None else np.zeros((B, L, 4, 4), qn.dtype)
         gk = _np(g_kp.to(q.dtype)) if g_kp is not None else np.zeros((B, N, 3), qn.dtype)
         g_q = np.zeros_like(qn)
@@ -636,8 +641,7 @@ class _ForwardKinematics(torch.autograd.Function):
 
         def run(b0: int, b1: int) -> None:
             Trc, grc = (Tr[b0:b1], g_root[b0:b1]) if has_root else (Tr, g_root)
-            bwd(qn[b0:b1], Trc, has_root, arr.order, arr.parent, arr.joint_index, arr.basis, arr.kp_link,
-                arr.kp_offset, T[b0:b1], gT[b0:b1], gk[b0:b1], g_q[b0:b1], grc)  # fmt: skip
+            bwd(qn[b0:b1], Trc, has_root, *arr, T[b0:b1], gT[b0:b1], gk[b0:b1], g_q[b0:b1], grc)
 
         map_chunks(run, B, num_chunks(B, 8 * L))
         return torch.from_numpy(g_q), (torch.from_numpy(g_root) if has_root else None), None

@@ -137,25 +137,16 @@ class SurfacePoints:
 
     __slots__ = ("_make_normals", "_normals", "points")
 
-    def __init__(
-        self,
-        points: torch.Tensor,
-        normals: torch.Tensor | None = None,
-        make_normals: Callable[[], torch.Tensor] | None = None,
-    ) -> None:
-        if normals is None and make_normals is None:
-            raise ValueError("SurfacePoints needs normals or a function that makes them")
+    def __init__(self, points: torch.Tensor, make_normals: Callable[[], torch.Tensor]) -> None:
         self.points = points
-        self._normals = normals
+        self._normals: torch.Tensor | None = None
         self._make_normals = make_normals
 
     @property
     def normals(self) -> torch.Tensor:
         """(B, P, 3) unit outward normals."""
         if self._normals is None:
-            assert self._make_normals is not None
             self._normals = self._make_normals()
-            self._make_normals = None
         return self._normals
 
     def __iter__(self) -> Iterator[torch.Tensor]:
@@ -784,14 +775,20 @@ class HandModel:
         farthest-point sampling (even spacing), in ``fk``'s frame. The normals are made when
         first read (:class:`SurfacePoints`).
         """
-        T = fk.T_world_link
-        b = self._buf(T)
+        b = self._buf(fk.T_world_link)
+        p = self._link_points(fk.T_world_link, b.surf_p, "surf", True)  # (B, P, 3)
+        return SurfacePoints(p, lambda: self._link_points(fk.T_world_link, b.surf_n, "surf", False))
+
+    def _link_points(
+        self, T: torch.Tensor, v: torch.Tensor, which: Literal["surf", "cand"], affine: bool
+    ) -> torch.Tensor:
+        """Points (``affine``) or directions ``v`` (sorted by link, the surface's or the contact
+        candidates' slices) posed by ``T (B, L, 4, 4)``: (B, n, 3), numba or torch kernel."""
         if self._fused(T):
-            rows = self._fused_arrays(T).surf_rows
-            p = fused.points_on_links(T, b.surf_p, rows, True)  # (B, P, 3)
-            return SurfacePoints(p, make_normals=lambda: fused.points_on_links(T, b.surf_n, rows, False))
-        p = points_on_links_grouped(T, b.surf_p, self._surf_slices)  # (B, P, 3)
-        return SurfacePoints(p, make_normals=lambda: rotate_on_links_grouped(T, b.surf_n, self._surf_slices))
+            fa = self._fused_arrays(T)
+            return fused.points_on_links(T, v, fa.surf_rows if which == "surf" else fa.cand_rows, affine)
+        slices = self._surf_slices if which == "surf" else self._cand_slices
+        return (points_on_links_grouped if affine else rotate_on_links_grouped)(T, v, slices)
 
     def contact_candidates(self, fk: HandFK) -> ContactCandidates:
         """Contact candidates on pads and palm: points, normals (B, K, 3), link index (K,)."""
@@ -799,13 +796,8 @@ class HandModel:
         if not self._cand_slices:
             empty = fk.T_world_link.new_zeros(fk.T_world_link.shape[0], 0, 3)
             return ContactCandidates(empty, empty, b.cand_link)
-        T = fk.T_world_link
-        if self._fused(T):
-            rows = self._fused_arrays(T).cand_rows
-            p = fused.points_on_links(T, b.cand_p, rows, True)  # (B, K, 3)
-            return ContactCandidates(p, fused.points_on_links(T, b.cand_n, rows, False), b.cand_link)
-        p = points_on_links_grouped(T, b.cand_p, self._cand_slices)  # (B, K, 3)
-        n = rotate_on_links_grouped(T, b.cand_n, self._cand_slices)  # (B, K, 3)
+        p = self._link_points(fk.T_world_link, b.cand_p, "cand", True)  # (B, K, 3)
+        n = self._link_points(fk.T_world_link, b.cand_n, "cand", False)  # (B, K, 3)
         return ContactCandidates(p, n, b.cand_link)
 
     def signed_distance(self, fk: HandFK, x: torch.Tensor) -> torch.Tensor:
