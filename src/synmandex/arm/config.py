@@ -111,6 +111,10 @@ class IKConfig(Config):
     overlapping is solved again on both objectives plus ``lambda_coll sum relu(arm_arm_margin
     - d_ij)^2`` over the arms' capsule pairs (``docs/arm.md``, GeoRT-IK step 5).
 
+    ``kernels = "auto"`` evaluates the residuals and normal equations of float64 CPU states in
+    the fused numba kernels of :mod:`synmandex.arm.fused` (the same values to float rounding);
+    ``"torch"`` always uses the torch path (the reference, any device).
+
     Rejection: wrist error above ``max_wrist_pos_m`` / ``max_wrist_rot_deg``, mean keypoint
     error above ``max_keypoint_m``, a clearance below ``-max_penetration_m`` (table, object,
     other arm) or joints beyond their limits by more than ``max_limit_slack``.
@@ -137,9 +141,11 @@ class IKConfig(Config):
     seed_prune_ratio: float = 3.0
     arm_arm_objective: bool = True
     arm_arm_margin: float = 0.0
+    kernels: Literal["auto", "torch"] = "auto"
 
     def __post_init__(self) -> None:
         check_choice("mode", self.mode, ("geort", "wrist"))
+        check_choice("kernels", self.kernels, ("auto", "torch"))
         if not (isinstance(self.random_seeds, int) and self.random_seeds >= 0):
             raise ConfigError(f"random_seeds must be an integer >= 0, got random_seeds={self.random_seeds!r}")
         if not (isinstance(self.iterations, int) and self.iterations >= 1):

@@ -38,8 +38,10 @@ import dataclasses
 import math
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 
+from synmandex.arm import fused
 from synmandex.arm.config import IKConfig
 from synmandex.arm.robot import ArmHand
 from synmandex.errors import ConfigError, ShapeError
@@ -248,7 +250,143 @@ def _point_jac_z(z: torch.Tensor, o: torch.Tensor, pts: torch.Tensor, mask: torc
 
 
 def _evaluate(arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig, x: torch.Tensor) -> _Eval:
-    """Residuals and their Jacobian at states ``x (P, 6 [+ J])``; ``tg`` holds P rows."""
+    """Residuals and their Jacobian at states ``x (P, 6 [+ J])``; ``tg`` holds P rows.
+
+    float64 CPU states without autograd go through the fused numba kernels
+    (:mod:`synmandex.arm.fused`) unless ``cfg.kernels == "torch"``; the others through
+    :func:`_evaluate_torch`, the reference."""
+    if _use_fused(cfg, x):
+        return _evaluate_fused(arm, tg, scene, cfg, x)
+    return _evaluate_torch(arm, tg, scene, cfg, x)
+
+
+def _use_fused(cfg: IKConfig, x: torch.Tensor) -> bool:
+    return (
+        cfg.kernels == "auto"
+        and x.device.type == "cpu"
+        and x.dtype == torch.float64
+        and not (torch.is_grad_enabled() and x.requires_grad)
+        and fused.available()
+    )
+
+
+def _np(t: torch.Tensor) -> np.ndarray:
+    return np.ascontiguousarray(t.detach().numpy())
+
+
+def _fused_arm_arrays(arm: ArmHand) -> tuple[np.ndarray, ...]:
+    """``F, T_world_base, T_flange_wrist, cap_a, cap_b, cap_r, cap_body, q_home`` as float64 /
+    int64 arrays, the capsules those of the table and object terms (``arm.table_capsules``)."""
+    key = "fused"
+    if key not in arm._np_cache:
+        F, T_wb, T_fw, a, b, r, *_ = arm._buf(arm.q_home)
+        sel = arm.table_capsules
+        arm._np_cache[key] = tuple(
+            _np(t)
+            for t in (
+                F,
+                T_wb,
+                T_fw,
+                a[sel],
+                b[sel],
+                r[sel],
+                arm.capsule_body[sel].to(torch.int64),
+                arm.q_home,
+            )
+        )
+    return arm._np_cache[key]
+
+
+def _evaluate_fused(
+    arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig, x: torch.Tensor
+) -> _Eval:
+    """:func:`_evaluate_torch` in two numba passes (FK, then every residual block) around the
+    object's SDF query (torch)."""
+    fk_rows, evaluate_rows, _ = fused.kernels()
+    F, T_wb, T_fw, cap_a, cap_b, cap_r, cap_body, q_home = _fused_arm_arrays(arm)
+    xn = _np(x)
+    P, n = xn.shape
+    Ca = cap_a.shape[0]
+    geort = cfg.mode == "geort"
+    has_obj = scene.sdf is not None and scene.T_world_object is not None
+    if has_obj:
+        Two = _np(tg_object_pose(scene, P, x).reshape(-1, 4, 4)[: P if P > 0 else 1])
+    else:
+        Two = np.zeros((1, 4, 4))
+    bodies = np.empty((P, 7, 4, 4))
+    wrist = np.empty((P, 4, 4))
+    p_obj = np.empty((P, 3 * Ca, 3)) if has_obj else np.empty((0, 0, 3))
+    fk_rows(xn[:, :6], T_wb, F, T_fw, cap_a, cap_b, cap_body, Two, has_obj, bodies, wrist, p_obj)
+    if has_obj:
+        assert scene.sdf is not None
+        qr = scene.sdf.query(torch.from_numpy(p_obj))
+        sdf, sdf_grad = _np(qr.sdf), _np(qr.grad)
+    else:
+        sdf, sdf_grad = np.empty((0, 0)), np.empty((0, 0, 3))
+    N = tg.kp_wrist.shape[1]
+    C = tg.cap_r.shape[1]
+    m = 6 + (3 * N if geort else 0) + Ca + C + (3 * Ca if has_obj else 0) + 6 + (n - 6 if geort else 0)
+    weights = np.array(
+        [
+            math.sqrt(cfg.lambda_rot),
+            math.sqrt(cfg.lambda_kpt / N) if N else 0.0,
+            math.sqrt(cfg.lambda_coll),
+            cfg.collision_margin,
+            scene.table_height,
+            math.sqrt(cfg.lambda_reg),
+            math.sqrt(cfg.lambda_hand),
+            cfg.lambda_reg,
+            cfg.lambda_hand,
+        ]
+    )
+    res = np.empty((P, m))
+    JtJ = np.empty((P, n, n))
+    Jtr = np.empty((P, n))
+    errs = np.empty((P, 5))
+    evaluate_rows(
+        xn,
+        bodies,
+        wrist,
+        _np(tg.T_world_wrist),
+        _np(tg.keypoints),
+        _np(tg.kp_wrist),
+        _np(tg.kp_jac),
+        _np(tg.cap_a),
+        _np(tg.cap_b),
+        _np(tg.cap_r),
+        cap_a,
+        cap_b,
+        cap_r,
+        cap_body,
+        q_home,
+        sdf,
+        sdf_grad,
+        Two,
+        has_obj,
+        geort,
+        weights,
+        res,
+        JtJ,
+        Jtr,
+        errs,
+    )
+    e = torch.from_numpy(errs)
+    return _Eval(
+        torch.from_numpy(res),
+        torch.from_numpy(JtJ),
+        torch.from_numpy(Jtr),
+        e[:, 0].clone(),
+        e[:, 1].clone(),
+        e[:, 2].clone(),
+        e[:, 3].clone(),
+        e[:, 4].clone(),
+    )
+
+
+def _evaluate_torch(
+    arm: ArmHand, tg: ArmTargets, scene: SceneGeometry, cfg: IKConfig, x: torch.Tensor
+) -> _Eval:
+    """The reference evaluation in torch (any device, dtype and autograd mode)."""
     P = x.shape[0]
     q_arm = x[:, :6]
     geort = cfg.mode == "geort"
@@ -513,11 +651,24 @@ def _arm_arm_capsules(
 _Caps = tuple[torch.Tensor, torch.Tensor, torch.Tensor]
 
 
-def _pair_clearance(c0: _Caps, c1: _Caps, i0: torch.Tensor, i1: torch.Tensor) -> torch.Tensor:
+def _pair_clearance(
+    c0: _Caps, c1: _Caps, i0: torch.Tensor, i1: torch.Tensor, kernels: str = "auto"
+) -> torch.Tensor:
     """(B, K) smallest distance between the arms for the seed pairs ``(i0, i1)`` (B, K) each,
-    from :func:`_arm_arm_capsules` of each arm."""
-    rows = torch.arange(i0.shape[0], device=i0.device)[:, None]
+    from :func:`_arm_arm_capsules` of each arm; ``kernels`` as ``IKConfig.kernels`` (float64
+    CPU capsules go through :func:`synmandex.arm.fused.kernels`' ``pair_clearance``)."""
     (a0, b0, r0), (a1, b1, r1) = c0, c1
+    if (
+        kernels == "auto"
+        and a0.device.type == "cpu"
+        and a0.dtype == torch.float64
+        and not a0.requires_grad
+        and fused.available()
+    ):
+        out = np.empty(tuple(i0.shape))
+        fused.kernels()[2](_np(a0), _np(b0), _np(r0), _np(a1), _np(b1), _np(r1), _np(i0), _np(i1), out)
+        return torch.from_numpy(out)
+    rows = torch.arange(i0.shape[0], device=i0.device)[:, None]
     A0, B0, A1, B1 = a0[rows, i0], b0[rows, i0], a1[rows, i1], b1[rows, i1]  # (B, K, C, 3)
     d = capsule_capsule_distance(
         A0[:, :, :, None], B0[:, :, :, None], r0[:, None], A1[:, :, None], B1[:, :, None], r1[None, :]
@@ -526,7 +677,7 @@ def _pair_clearance(c0: _Caps, c1: _Caps, i0: torch.Tensor, i1: torch.Tensor) ->
 
 
 def _arm_arm_clearance(
-    arms: Sequence[ArmHand], targets: Sequence[ArmTargets], xs: Sequence[torch.Tensor]
+    arms: Sequence[ArmHand], targets: Sequence[ArmTargets], xs: Sequence[torch.Tensor], kernels: str = "auto"
 ) -> torch.Tensor:
     """(B, S0, S1) smallest distance between the two arms (arm capsules beyond the shoulder and
     the palms' capsules) for every pair of seeds."""
@@ -534,11 +685,11 @@ def _arm_arm_clearance(
     B, S0, S1 = xs[0].shape[0], xs[0].shape[1], xs[1].shape[1]
     i0 = torch.arange(S0, device=xs[0].device).repeat_interleave(S1)[None].expand(B, -1)
     i1 = torch.arange(S1, device=xs[0].device).repeat(S0)[None].expand(B, -1)
-    return _pair_clearance(c0, c1, i0, i1).reshape(B, S0, S1)
+    return _pair_clearance(c0, c1, i0, i1, kernels).reshape(B, S0, S1)
 
 
 def _pick_pairs(
-    score: torch.Tensor, c0: _Caps, c1: _Caps, S1: int, tol: float
+    score: torch.Tensor, c0: _Caps, c1: _Caps, S1: int, tol: float, kernels: str = "auto"
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Per candidate the seed pair of lowest ``score + 1e3 [clearance < -tol]`` (flat index into
     (S0, S1)) and its clearance, from ``score (B, S0 S1)`` without the clearance term.
@@ -560,7 +711,7 @@ def _pick_pairs(
         cols = order[rows, start : start + width]  # (R, k)
         sub0 = (c0[0][rows], c0[1][rows], c0[2])
         sub1 = (c1[0][rows], c1[1][rows], c1[2])
-        d = _pair_clearance(sub0, sub1, cols // S1, cols % S1)  # (R, k)
+        d = _pair_clearance(sub0, sub1, cols // S1, cols % S1, kernels)  # (R, k)
         final = score[rows[:, None], cols] + (d < -tol) * 1e3
         k = final.argmin(1)
         ar = torch.arange(rows.shape[0], device=score.device)
@@ -748,7 +899,9 @@ def solve_ik(
             _arm_arm_capsules(a, tg, x) for a, tg, x in zip(problem.arms, problem.targets, xs, strict=True)
         ]
         S1 = xs[1].shape[1]
-        flat, clearance = _pick_pairs(score.reshape(B, -1), caps[0], caps[1], S1, cfg.max_penetration_m)
+        flat, clearance = _pick_pairs(
+            score.reshape(B, -1), caps[0], caps[1], S1, cfg.max_penetration_m, cfg.kernels
+        )
         pick = [flat // S1, flat % S1]
     kept = [x[rows, k] for x, k in zip(xs, pick, strict=True)]
     results, valid = _judge(problem, kept, clearance)
@@ -767,7 +920,7 @@ def solve_ik(
             for a, t, x in zip(problem.arms, problem.targets, refined, strict=True)
         )
         zero = torch.zeros(B, 1, dtype=torch.long, device=rows.device)
-        clearance_r = _pair_clearance(c0, c1, zero, zero)[:, 0]
+        clearance_r = _pair_clearance(c0, c1, zero, zero, cfg.kernels)[:, 0]
         results_r, valid_r = _judge(problem, refined, clearance_r)
         use = todo & valid_r  # the refined pair replaces a clashing one where it is valid
         results = tuple(_where(use, r1, r0) for r0, r1 in zip(results, results_r, strict=True))

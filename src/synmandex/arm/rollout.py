@@ -190,7 +190,7 @@ def plan_rollouts(
         same = torch.arange(n)[None].expand(B, -1)  # point k of one arm's path with point k of the other's
         for paths, ok in ((paths_a, approach_ok), (paths_l, lift_ok)):
             c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths, strict=True))
-            ok &= (_pair_clearance(c0, c1, same, same) >= tol).all(1)
+            ok &= (_pair_clearance(c0, c1, same, same, cfg.ik.kernels) >= tol).all(1)
     labels: list[str | None] = []
     for b in range(B):
         if not all(bool(r.reachable[b]) for ik in (ik_g, ik_p, ik_l) for r in ik.arms):

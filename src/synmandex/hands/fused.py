@@ -43,13 +43,13 @@ def available() -> bool:
 
 
 @cache
-def _kernels() -> tuple[Any, Any]:
-    """The two kernels, compiled lazily (importing numba costs ~0.3 s, so only when used)."""
+def segment_closest() -> Any:
+    """The closest points of two segments as one inlined numba function (compiled lazily):
+    ``closest(d1, d2, r, zero, one, eps) -> (s, t, w)`` with the axes ``d1 = b1 - a1``,
+    ``d2 = b2 - a2``, ``r = a1 - a2`` and ``w = p1 - p2`` between the closest points, all as
+    scalars; the clamp form of Ericson 5.1.9 (module docstring). Shared with the arm's
+    kernels (:mod:`synmandex.arm.fused`)."""
     import numba
-
-    # "contract": multiply-adds may fuse (FMA); no other fast-math licence (infinities and
-    # NaN keep their meaning). 20 % faster forward at B = 1024.
-    jit = numba.njit(cache=True, boundscheck=False, nogil=True, fastmath={"contract"})
 
     @numba.njit(inline="always", cache=True, fastmath={"contract"})
     def closest(
@@ -79,6 +79,20 @@ def _kernels() -> tuple[Any, Any]:
         t = min(max((bb * s + ff) / max(ee, eps), zero), one)
         s = min(max((bb * t - cc) / max(aa, eps), zero), one)
         return s, t, rx + s * d1x - t * d2x, ry + s * d1y - t * d2y, rz + s * d1z - t * d2z
+
+    return closest
+
+
+@cache
+def _kernels() -> tuple[Any, Any]:
+    """The two kernels, compiled lazily (importing numba costs ~0.3 s, so only when used)."""
+    import numba
+
+    # "contract": multiply-adds may fuse (FMA); no other fast-math licence (infinities and
+    # NaN keep their meaning). 20 % faster forward at B = 1024.
+    jit = numba.njit(cache=True, boundscheck=False, nogil=True, fastmath={"contract"})
+
+    closest = segment_closest()
 
     @jit
     def self_min_forward(
