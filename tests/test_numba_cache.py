@@ -21,7 +21,8 @@ q = torch.zeros(4, 6, dtype=torch.float64)
 T = arm.wrist_pose(q)
 qh = arm.hand.q_open[None].expand(4, -1).clone()
 tg = build_ik_problem([arm], [T], [qh], SceneGeometry(0.0), IKConfig()).targets[0]
-_evaluate(arm, _expand(tg, 1), SceneGeometry(0.0), IKConfig(), torch.cat([q, torch.zeros(4, 12, dtype=q.dtype)], 1))
+x = torch.cat([q, torch.zeros(4, 12, dtype=q.dtype)], 1)
+_evaluate(arm, _expand(tg, 1), SceneGeometry(0.0), IKConfig(), x)
 arm.hand.self_collision_distance(arm.hand.forward_kinematics(qh.float()))
 """
 

@@ -14,7 +14,8 @@ vector between the closest points) to the capsules' start points and axes.
 
 numba compiles each kernel on first use per dtype (about a second; cached on disk by numba
 afterwards). The kernels are defined in :mod:`synmandex.hands._numba_kernels`, at module
-level, so that the cache hits across processes. CPU tensors only: other devices use the torch path (``HandConfig.kernels``).
+level, so that the cache hits across processes. CPU tensors only: other devices use the
+torch path (``HandConfig.kernels``).
 """
 
 from __future__ import annotations
