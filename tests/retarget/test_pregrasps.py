@@ -21,6 +21,7 @@ from synmandex.retarget.pregrasps import (
     seed_rows,
     to_grasp_state,
 )
+from synmandex.retarget.solve import retarget_keypoints
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +29,7 @@ def pre(grasp_set, xhand, xhand_left, tiny_map, tiny_map_left) -> RobotPregrasps
     return retarget_grasp_set(grasp_set, {"right": (xhand, tiny_map), "left": (xhand_left, tiny_map_left)})
 
 
-def test_rows_pairs_and_frames(pre: RobotPregrasps, grasp_set: HumanGraspSet, xhand) -> None:  # type: ignore[no-untyped-def]
+def test_rows_pairs_and_frames(pre: RobotPregrasps, grasp_set: HumanGraspSet, xhand, tiny_map) -> None:  # type: ignore[no-untyped-def]
     assert len(pre) == 3
     assert pre.hand_name == ("xhand_right", "xhand_right", "xhand_left")
     assert pre.pair.tolist() == [-1, 2, 1]
@@ -44,6 +45,12 @@ def test_rows_pairs_and_frames(pre: RobotPregrasps, grasp_set: HumanGraspSet, xh
     )
     assert human_palm.shape == (3, 3)
     assert (pre.self_distance_open_m >= 0).all()
+    # the rows the retargeting opened to clear a self-collision are flagged as its result does
+    direct = retarget_keypoints(
+        xhand, tiny_map, torch.as_tensor(grasp_set.keypoints_pre[:2], dtype=torch.float32)
+    )
+    assert pre.opened.dtype == bool
+    assert pre.opened[:2].tolist() == direct.opened.tolist()
     # open pre-grasp: never more closed than the retargeted pose along the closing direction
     closing = xhand.closing_direction.numpy()
     assert ((pre.q - pre.q_retarget) @ closing <= 1e-6).all()
@@ -52,13 +59,16 @@ def test_rows_pairs_and_frames(pre: RobotPregrasps, grasp_set: HumanGraspSet, xh
 def test_round_trip(pre: RobotPregrasps, tmp_path: Path) -> None:
     save_pregrasps(pre, tmp_path / "p")
     back = load_pregrasps(tmp_path / "p.npz")
-    for k in ("T_object_wrist", "q", "q_retarget", "pair", "fingertip_err_m"):
+    for k in ("T_object_wrist", "q", "q_retarget", "pair", "fingertip_err_m", "opened"):
         np.testing.assert_array_equal(getattr(back, k), getattr(pre, k))
     assert back.hand_name == pre.hand_name
     assert back.grasp_type == pre.grasp_type
     (tmp_path / "bad.json").write_text('{"version": 99}')
     np.savez(tmp_path / "bad.npz", q=np.zeros(1))
     with pytest.raises(DatasetError, match="version"):
+        load_pregrasps(tmp_path / "bad")
+    (tmp_path / "bad.json").write_text('{"version": 1}')
+    with pytest.raises(DatasetError, match="lack 'opened'"):
         load_pregrasps(tmp_path / "bad")
     with pytest.raises(DatasetError, match="cannot read"):
         load_pregrasps(tmp_path / "missing")

@@ -676,18 +676,6 @@ def _pair_clearance(
     return d.amin((-1, -2))
 
 
-def _arm_arm_clearance(
-    arms: Sequence[ArmHand], targets: Sequence[ArmTargets], xs: Sequence[torch.Tensor], kernels: str = "auto"
-) -> torch.Tensor:
-    """(B, S0, S1) smallest distance between the two arms (arm capsules beyond the shoulder and
-    the palms' capsules) for every pair of seeds."""
-    c0, c1 = (_arm_arm_capsules(arm, tg, x) for arm, tg, x in zip(arms, targets, xs, strict=True))
-    B, S0, S1 = xs[0].shape[0], xs[0].shape[1], xs[1].shape[1]
-    i0 = torch.arange(S0, device=xs[0].device).repeat_interleave(S1)[None].expand(B, -1)
-    i1 = torch.arange(S1, device=xs[0].device).repeat(S0)[None].expand(B, -1)
-    return _pair_clearance(c0, c1, i0, i1, kernels).reshape(B, S0, S1)
-
-
 def _pick_pairs(
     score: torch.Tensor, c0: _Caps, c1: _Caps, S1: int, tol: float, kernels: str = "auto"
 ) -> tuple[torch.Tensor, torch.Tensor]:

@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from synmandex.grasp.problem import GraspProblem
     from synmandex.grasp.state import GraspState
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: ``opened`` added
 _ARRAYS = (
     "T_object_wrist",
     "q",
@@ -42,6 +42,7 @@ _ARRAYS = (
     "fingertip_err_m",
     "self_distance_m",
     "self_distance_open_m",
+    "opened",
 )
 _LABELS = ("hand_name", "side", "grasp_type", "pattern")
 
@@ -63,6 +64,9 @@ class RobotPregrasps:
         fingertip_err_m: (N,) mean fingertip error of eq. ``retarget``.
         self_distance_m, self_distance_open_m: (N,) smallest capsule-pair distance of
             ``q_retarget`` and of ``q`` (negative: self-collision).
+        opened: (N,) bool, rows that still self-collided after the retargeting's
+            self-collision passes and were opened toward the open hand until free
+            (``RetargetResult.opened``).
         grasp_type, pattern: N labels copied from the human rows.
     """
 
@@ -79,6 +83,7 @@ class RobotPregrasps:
     fingertip_err_m: np.ndarray
     self_distance_m: np.ndarray
     self_distance_open_m: np.ndarray
+    opened: np.ndarray
     grasp_type: tuple[str, ...]
     pattern: tuple[str, ...]
 
@@ -127,6 +132,7 @@ def retarget_grasp_set(
         "fingertip_err_m": np.zeros(n),
         "self_distance_m": np.zeros(n),
         "self_distance_open_m": np.zeros(n),
+        "opened": np.zeros(n, dtype=bool),
     }
     new_index = {old: k for k, old in enumerate(keep)}
     for side, (hand, gmap) in hands.items():
@@ -146,6 +152,7 @@ def retarget_grasp_set(
         out["fingertip_err_m"][at] = res.fingertip_err_m.double().numpy()
         out["self_distance_m"][at] = res.self_distance_m.double().numpy()
         out["self_distance_open_m"][at] = res.self_distance_open_m.double().numpy()
+        out["opened"][at] = res.opened.cpu().numpy()
     pair = np.array([new_index.get(int(grasps.pair[i]), -1) for i in keep], dtype=np.int64)
     return RobotPregrasps(
         object_name=grasps.object_name,
@@ -179,7 +186,10 @@ def load_pregrasps(stem: str | Path) -> RobotPregrasps:
     try:
         meta = json.loads(stem.with_suffix(".json").read_text())
         if meta.get("version") != FORMAT_VERSION:
-            raise DatasetError(f"{stem}: format version {meta.get('version')!r}, expected {FORMAT_VERSION}")
+            raise DatasetError(
+                f"{stem}: format version {meta.get('version')!r}, expected {FORMAT_VERSION}"
+                " (version 1 files lack 'opened': run `synmandex retarget` again)"
+            )
         with np.load(stem.with_suffix(".npz")) as z:
             arrays = {k: z[k] for k in _ARRAYS}
         labels: dict[str, Any] = {k: tuple(meta[k]) for k in _LABELS}
