@@ -23,6 +23,7 @@ from synmandex.dataset.schema import (
     funnel_counts,
     yaw_about_object,
 )
+from synmandex.environment import probe_render_backend
 from synmandex.errors import AssetNotFoundError, ConfigError, DatasetError
 from synmandex.pipeline.config import GenerateConfig, object_seed
 from synmandex.pipeline.funnel import entry_name, generate_object
@@ -217,3 +218,21 @@ def test_ray_local_gives_the_same_dataset(tmp_path: Path) -> None:
     b = generate(["box"], cfg, tmp_path / "ray", ray_address="local", html=False)
     assert a.funnel == b.funnel
     _same(_entries(tmp_path / "pool")["box"], _entries(tmp_path / "ray")["box"])
+
+
+def test_cli_report_renders_without_mujoco_gl_set(tmp_path: Path) -> None:
+    """``synmandex generate`` outside ``make`` (no MUJOCO_GL in the environment) still renders
+    the report's admitted grasps offscreen."""
+    if probe_render_backend("egl") is not None:
+        pytest.skip("MUJOCO_GL=egl does not render on this machine")
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    argv = ["generate", "--objects", "box", "--mode", "right", "--prior", "random", "--seeds", "4",
+            "--out", str(tmp_path / "run"), "--json"]  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "synmandex.cli", *argv], capture_output=True, text=True, env=env, timeout=600
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "renders of" not in proc.stderr, proc.stderr[-2000:]
+    summary = json.loads(proc.stdout)
+    assert summary["funnel"]["lift_admitted"] >= 1  # there is an admitted grasp to render
+    assert "data:image/png;base64," in Path(summary["report_html"]).read_text()

@@ -62,6 +62,9 @@ def register(app: typer.Typer) -> None:
 
         JSON keys: run_dir, objects, generated, skipped, funnel, seconds, report_json, report_html.
         """
+        import os
+
+        os.environ.setdefault("MUJOCO_GL", "egl")  # the report's renders are offscreen
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
         from synmandex.errors import check_choice
