@@ -369,7 +369,7 @@ def evaluate_rows(
                 row += 1
         errs[p, 0] = np.sqrt(pe)
         errs[p, 1] = np.sqrt(dR[0] * dR[0] + dR[1] * dR[1] + dR[2] * dR[2])
-        errs[p, 2] = ke / N
+        errs[p, 2] = ke / N if N > 0 else np.nan
         errs[p, 3] = tmin
         errs[p, 4] = omin
 

@@ -17,7 +17,8 @@ the rollouts evaluates about 50 times. Here the same evaluation is one loop over
    :func:`~synmandex.geometry.so3_log` (the same branches and series);
 3. :func:`pair_clearance`: the smallest capsule-capsule distance between the two arms for
    given seed pairs (the arm-arm checks of the seed-pair choice and the path checks), the
-   closest points of :func:`synmandex.hands.fused.segment_closest`.
+   closest points of the hand's self-collision kernel (``closest`` in
+   :mod:`synmandex.hands._numba_kernels`).
 
 The kernels themselves are in :mod:`synmandex.arm._numba_kernels`.
 

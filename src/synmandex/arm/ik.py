@@ -309,10 +309,7 @@ def _evaluate_fused(
     Ca = cap_a.shape[0]
     geort = cfg.mode == "geort"
     has_obj = scene.sdf is not None and scene.T_world_object is not None
-    if has_obj:
-        Two = _np(tg_object_pose(scene, P, x).reshape(-1, 4, 4)[: P if P > 0 else 1])
-    else:
-        Two = np.zeros((1, 4, 4))
+    Two = _np(tg_object_pose(scene, P, x)) if has_obj else np.zeros((1, 4, 4))  # (P or 1, 4, 4)
     bodies = np.empty((P, 7, 4, 4))
     wrist = np.empty((P, 4, 4))
     p_obj = np.empty((P, 3 * Ca, 3)) if has_obj else np.empty((0, 0, 3))

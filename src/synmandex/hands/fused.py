@@ -45,18 +45,6 @@ def available() -> bool:
 
 
 @cache
-def segment_closest() -> Any:
-    """The closest points of two segments as one inlined numba function (compiled lazily):
-    ``closest(d1, d2, r, zero, one, eps) -> (s, t, w)`` with the axes ``d1 = b1 - a1``,
-    ``d2 = b2 - a2``, ``r = a1 - a2`` and ``w = p1 - p2`` between the closest points, all as
-    scalars; the clamp form of Ericson 5.1.9 (module docstring). Shared with the arm's
-    kernels (:mod:`synmandex.arm.fused`)."""
-    from synmandex.hands import _numba_kernels as k
-
-    return k.closest
-
-
-@cache
 def _kernels() -> tuple[Any, Any]:
     """The two kernels, compiled lazily (importing numba costs ~0.3 s, so only when used)."""
     from synmandex.hands import _numba_kernels as k
