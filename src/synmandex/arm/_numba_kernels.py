@@ -37,6 +37,17 @@ def capsule_point(
         out[i] = ai + t * (bi - ai)
 
 
+@numba.njit(inline="always", cache=True)
+def mul4(A: np.ndarray, B: np.ndarray, out: np.ndarray) -> None:
+    """``out = A @ B`` for (4, 4) arrays (``out`` distinct from both)."""
+    for i in range(4):
+        for j in range(4):
+            acc = 0.0
+            for m in range(4):
+                acc += A[i, m] * B[m, j]
+            out[i, j] = acc
+
+
 @jit
 def fk_rows(
     q: np.ndarray,  # (P, 6)
@@ -50,51 +61,35 @@ def fk_rows(
     has_obj: bool,
     bodies: np.ndarray,  # out (P, 7, 4, 4)
     wrist: np.ndarray,  # out (P, 4, 4)
-    p_obj: np.ndarray,  # out (P, 3 Ca, 3), written when has_obj
+    p_world: np.ndarray,  # out (P, 3 Ca, 3) SDF sample points, written when has_obj
+    p_obj: np.ndarray,  # out (P, 3 Ca, 3) the same in the object frame
 ) -> None:
     P = q.shape[0]
     Ca = cap_a.shape[0]
     pre = np.empty((4, 4))
     fl = np.empty((4, 4))
-    pt = np.empty(3)
     for p in range(P):
         for i in range(4):
             for j in range(4):
                 bodies[p, 0, i, j] = T_wb[i, j]
         for k in range(6):
             if k == 0:
-                for i in range(4):
-                    for j in range(4):
-                        pre[i, j] = bodies[p, 0, i, j]
+                pre[:] = bodies[p, 0]
             else:
-                for i in range(4):
-                    for j in range(4):
-                        acc = 0.0
-                        for m in range(4):
-                            acc += bodies[p, k, i, m] * F[k - 1, m, j]
-                        pre[i, j] = acc
+                mul4(bodies[p, k], F[k - 1], pre)
             c, s = np.cos(q[p, k]), np.sin(q[p, k])
             for i in range(4):
                 bodies[p, k + 1, i, 0] = pre[i, 0] * c + pre[i, 1] * s
                 bodies[p, k + 1, i, 1] = pre[i, 1] * c - pre[i, 0] * s
                 bodies[p, k + 1, i, 2] = pre[i, 2]
                 bodies[p, k + 1, i, 3] = pre[i, 3]
-        for i in range(4):
-            for j in range(4):
-                acc = 0.0
-                for m in range(4):
-                    acc += bodies[p, 6, i, m] * F[5, m, j]
-                fl[i, j] = acc
-        for i in range(4):
-            for j in range(4):
-                acc = 0.0
-                for m in range(4):
-                    acc += fl[i, m] * T_fw[m, j]
-                wrist[p, i, j] = acc
+        mul4(bodies[p, 6], F[5], fl)
+        mul4(fl, T_fw, wrist[p])
         if has_obj:
             o = p if T_obj.shape[0] > 1 else 0
             for cc in range(Ca):
                 for si in range(3):
+                    pt = p_world[p, 3 * cc + si]
                     capsule_point(bodies, p, cap_body[cc], cap_a, cap_b, cc, 0.5 * si, pt)
                     d0 = d1 = d2 = 0.0
                     for i in range(3):
@@ -190,7 +185,8 @@ def evaluate_rows(
     cap_r: np.ndarray,  # (Ca,)
     cap_body: np.ndarray,  # (Ca,) int64
     q_home: np.ndarray,  # (6,)
-    sdf: np.ndarray,  # (P, 3 Ca) at fk_rows' p_obj (read when has_obj)
+    p_world: np.ndarray,  # (P, 3 Ca, 3) fk_rows' SDF sample points (read when has_obj)
+    sdf: np.ndarray,  # (P, 3 Ca) at fk_rows' p_obj
     sdf_grad: np.ndarray,  # (P, 3 Ca, 3) object frame
     T_obj: np.ndarray,  # (P or 1, 4, 4)
     has_obj: bool,
@@ -330,8 +326,8 @@ def evaluate_rows(
             for cc in range(Ca):
                 bd = cap_body[cc]
                 for si in range(3):
-                    capsule_point(bodies, p, bd, cap_a, cap_b, cc, 0.5 * si, pt)
                     s = 3 * cc + si
+                    ps = p_world[p, s]
                     d = sdf[p, s] - cap_r[cc]
                     omin = min(omin, d)
                     act = margin - d > 0.0
@@ -342,7 +338,7 @@ def evaluate_rows(
                         g2 += T_obj[ob, 2, m] * sdf_grad[p, s, m]
                     for k in range(6):
                         if act and k < bd:
-                            v0, v1, v2 = pt[0] - o[k, 0], pt[1] - o[k, 1], pt[2] - o[k, 2]
+                            v0, v1, v2 = ps[0] - o[k, 0], ps[1] - o[k, 1], ps[2] - o[k, 2]
                             jd = (
                                 g0 * (z[k, 1] * v2 - z[k, 2] * v1)
                                 + g1 * (z[k, 2] * v0 - z[k, 0] * v2)

@@ -277,11 +277,10 @@ def _np(t: torch.Tensor) -> np.ndarray:
 def _fused_arm_arrays(arm: ArmHand) -> tuple[np.ndarray, ...]:
     """``F, T_world_base, T_flange_wrist, cap_a, cap_b, cap_r, cap_body, q_home`` as float64 /
     int64 arrays, the capsules those of the table and object terms (``arm.table_capsules``)."""
-    key = "fused"
-    if key not in arm._np_cache:
+    if arm._fused_arrays is None:
         F, T_wb, T_fw, a, b, r, *_ = arm._buf(arm.q_home)
         sel = arm.table_capsules
-        arm._np_cache[key] = tuple(
+        arm._fused_arrays = tuple(
             _np(t)
             for t in (
                 F,
@@ -294,7 +293,7 @@ def _fused_arm_arrays(arm: ArmHand) -> tuple[np.ndarray, ...]:
                 arm.q_home,
             )
         )
-    return arm._np_cache[key]
+    return arm._fused_arrays
 
 
 def _evaluate_fused(
@@ -312,8 +311,9 @@ def _evaluate_fused(
     Two = _np(tg_object_pose(scene, P, x)) if has_obj else np.zeros((1, 4, 4))  # (P or 1, 4, 4)
     bodies = np.empty((P, 7, 4, 4))
     wrist = np.empty((P, 4, 4))
-    p_obj = np.empty((P, 3 * Ca, 3)) if has_obj else np.empty((0, 0, 3))
-    fk_rows(xn[:, :6], T_wb, F, T_fw, cap_a, cap_b, cap_body, Two, has_obj, bodies, wrist, p_obj)
+    p_world = np.empty((P, 3 * Ca, 3)) if has_obj else np.empty((0, 0, 3))
+    p_obj = np.empty_like(p_world)
+    fk_rows(xn[:, :6], T_wb, F, T_fw, cap_a, cap_b, cap_body, Two, has_obj, bodies, wrist, p_world, p_obj)
     if has_obj:
         assert scene.sdf is not None
         qr = scene.sdf.query(torch.from_numpy(p_obj))
@@ -356,6 +356,7 @@ def _evaluate_fused(
         cap_r,
         cap_body,
         q_home,
+        p_world,
         sdf,
         sdf_grad,
         Two,

@@ -80,7 +80,7 @@ class ArmHand:
         )
         self._F = torch.as_tensor(self.spec.dh_transforms())
         self._cache: dict[tuple[str, torch.dtype], tuple[torch.Tensor, ...]] = {}
-        self._np_cache: dict[str, tuple[np.ndarray, ...]] = {}  # the IK's fused-kernel arrays
+        self._fused_arrays: tuple[np.ndarray, ...] | None = None  # the IK's numba-kernel arrays
 
     def _buf(self, like: torch.Tensor) -> tuple[torch.Tensor, ...]:
         key = (str(like.device), like.dtype)
