@@ -38,7 +38,14 @@ def register(app: typer.Typer) -> None:
             int | None, typer.Option("--iterations", min=1, help="Force-closure optimiser iterations.")
         ] = None,
         config: Annotated[
-            Path | None, typer.Option("--config", help="A GenerateConfig YAML; the flags above override it.")
+            Path | None, typer.Option("--config", help="A GenerateConfig YAML; the flags override it.")
+        ] = None,
+        sim_preset: Annotated[
+            str | None,
+            typer.Option(
+                "--sim-preset",
+                help="Six-direction validation: synmandex or dexgraspbench (replaces the config's sim).",
+            ),
         ] = None,
         resume: Annotated[
             bool, typer.Option("--resume", help="Continue a run: skip objects already committed.")
@@ -76,6 +83,10 @@ def register(app: typer.Typer) -> None:
         base = GenerateConfig.from_yaml(config.read_text()) if config is not None else GenerateConfig()
         arm = base.arm if base.arm is not None and base.arm.layout.name == mode else None
         cfg = dataclasses.replace(base, mode=mode, hand=hand, seeds=seeds, prior=prior, seed=seed, arm=arm)  # type: ignore[arg-type]
+        if sim_preset is not None:
+            from synmandex.sim.config import SimConfig
+
+            cfg = dataclasses.replace(cfg, sim=SimConfig.preset(sim_preset))
         if iterations is not None:
             g = cfg.grasp
             cfg = dataclasses.replace(

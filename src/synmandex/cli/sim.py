@@ -22,6 +22,12 @@ def register(app: typer.Typer) -> None:
             Path, typer.Argument(help="A grasp run folder, or a folder of them (one per object).")
         ],
         protocol: Annotated[str, typer.Option("--protocol", help="six-dir or lift.")] = "six-dir",
+        preset: Annotated[
+            str,
+            typer.Option(
+                "--preset", help="Validation settings: synmandex (ours) or dexgraspbench (DexGraspBench's)."
+            ),
+        ] = "synmandex",
         valid_only: Annotated[
             bool, typer.Option("--valid-only", help="Only candidates whose 'valid' gate is true.")
         ] = False,
@@ -35,10 +41,19 @@ def register(app: typer.Typer) -> None:
             bool, typer.Option("--json", help="Print the summary as one JSON object.")
         ] = False,
     ) -> None:
-        """Validate grasps in MuJoCo; JSON keys: n, pass_rate, per_object, seconds, grasps_per_second."""
-        from synmandex.sim import PROTOCOL_NAMES, find_runs, load_run, table_placement, validate_report
+        """Validate grasps in MuJoCo; JSON keys: n, pass_rate, per_object, seconds, grasps_per_second,
+        protocol, preset."""
+        from synmandex.sim import (
+            PROTOCOL_NAMES,
+            SimConfig,
+            find_runs,
+            load_run,
+            table_placement,
+            validate_report,
+        )
 
         check_choice("protocol", protocol, PROTOCOL_NAMES)
+        config = SimConfig.preset(preset)
         records = []
         for run_dir in find_runs(grasp_dir):
             placement = None
@@ -47,8 +62,8 @@ def register(app: typer.Typer) -> None:
 
                 placement = table_placement(_peek(run_dir, valid_only=False).object)
             records += list(load_run(run_dir, valid_only=valid_only, T_world_object=placement).records)
-        report = validate_report(records, protocol, workers=workers)
-        summary = report.summary()
+        report = validate_report(records, protocol, config, workers=workers)
+        summary = {**report.summary(), "preset": preset}
         if out is not None:
             out.parent.mkdir(parents=True, exist_ok=True)
             out.write_text(json.dumps([v.to_dict() for v in report.verdicts], indent=1) + "\n")
@@ -56,7 +71,7 @@ def register(app: typer.Typer) -> None:
             typer.echo(json.dumps(summary, indent=2))
             return
         typer.echo(
-            f"{report.n} grasps, {protocol}: pass rate {report.pass_rate:.3f} "
+            f"{report.n} grasps, {protocol} ({preset}): pass rate {report.pass_rate:.3f} "
             f"({report.seconds:.1f} s, {summary['grasps_per_second']:.1f} grasps/s)"
         )
         for name, row in report.per_object().items():

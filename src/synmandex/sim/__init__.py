@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from synmandex.sim.close import close_until_contact
-    from synmandex.sim.config import DeriveConfig, LiftConfig, SimConfig, SixDirConfig, SolverConfig
+    from synmandex.sim.config import PRESETS, DeriveConfig, LiftConfig, SimConfig, SixDirConfig, SolverConfig
     from synmandex.sim.dexgraspbench import export_dexgraspbench, import_dexgraspbench, load_object_folder
     from synmandex.sim.evaluate import (
         ValidationReport,
@@ -34,6 +34,7 @@ if TYPE_CHECKING:
 # validation worker does not pull in torch through the hands and objects stages.
 _WHERE = {
     "close_until_contact": "close",
+    "PRESETS": "config",
     "DeriveConfig": "config",
     "LiftConfig": "config",
     "SimConfig": "config",
@@ -75,6 +76,7 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = [
+    "PRESETS",
     "PROTOCOL_NAMES",
     "DeriveConfig",
     "GraspRecord",

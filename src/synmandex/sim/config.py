@@ -1,6 +1,9 @@
 """Settings of the floating-hand validation: solver, derived configurations, protocols.
 
 One nested frozen config, :class:`SimConfig`; ``docs/sim.md`` explains every default.
+:meth:`SimConfig.preset` gives the named protocols of :data:`PRESETS`: ``synmandex`` (the
+defaults) and ``dexgraspbench`` (DexGraspBench's published force-closure test, docs/sim.md
+"Presets" gives the source of every value).
 """
 
 from __future__ import annotations
@@ -9,7 +12,10 @@ import dataclasses
 from typing import Literal
 
 from synmandex.config import Config, require_in_range, require_non_negative, require_positive
-from synmandex.errors import ConfigError
+from synmandex.errors import ConfigError, check_choice
+
+#: The named validation protocols of :meth:`SimConfig.preset`.
+PRESETS: tuple[str, ...] = ("synmandex", "dexgraspbench")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,13 +80,25 @@ class SixDirConfig(Config):
 
     Pre-grasp -> grasp over ``close_s``, grasp -> squeeze over ``squeeze_s`` (linear in the
     wrist pose and the joint targets), then, from the squeezed state each time, an external
-    acceleration of ``accel_m_s2`` on the object along +x, -x, +y, -y, +z, -z (world) for
-    ``disturb_s``. Pass when the object stays within ``max_displacement_m`` and
-    ``max_rotation_deg`` of its initial pose while closing and squeezing, and of its
+    force of ``accel_m_s2`` times the object's mass on the object along +x, -x, +y, -y, +z,
+    -z (world) for ``disturb_s``. Pass when the object stays within ``max_displacement_m``
+    and ``max_rotation_deg`` of its initial pose while closing and squeezing, and of its
     squeezed pose under every disturbance (checked every ``check_every`` steps; the targets
     of the ramps are updated at the same rate). A direction ends early once the object is
     at rest under the load: after ``settle_min_s``, linear speed below ``settle_speed_m_s``
     (m/s) and angular speed below ``settle_angular_speed`` (rad/s); 0 disables it.
+
+    The remaining fields select the protocol variant (the defaults are the one above):
+
+    - ``reference``: the pose the disturbance checks measure from: ``"squeezed"`` (the
+      object's pose after squeezing) or ``"initial"`` (the record's ``T_world_object``, so
+      that motion while closing counts too, as DexGraspBench measures it).
+    - ``check_closing``: check the bounds while closing and squeezing (every
+      ``check_every`` steps); ``False`` only reports those phases' figures.
+    - ``disturb_check_every``: steps between checks under a load (``None``: ``check_every``).
+    - ``force_mass``: the mass the force is scaled by: ``"simulated"`` (the object body's
+      mass in the scene) or ``"nominal"`` (the configured mass, ``object_mass_kg`` or
+      density x prepared volume, even where the body's mass comes from its convex parts).
     """
 
     close_s: float = 0.2
@@ -93,6 +111,10 @@ class SixDirConfig(Config):
     settle_min_s: float = 0.1
     settle_speed_m_s: float = 0.002
     settle_angular_speed: float = 0.02
+    reference: Literal["squeezed", "initial"] = "squeezed"
+    check_closing: bool = True
+    disturb_check_every: int | None = None
+    force_mass: Literal["simulated", "nominal"] = "simulated"
 
     def __post_init__(self) -> None:
         for name in ("close_s", "squeeze_s", "disturb_s", "max_displacement_m", "max_rotation_deg"):
@@ -101,8 +123,15 @@ class SixDirConfig(Config):
         require_non_negative("settle_min_s", self.settle_min_s)
         require_non_negative("settle_speed_m_s", self.settle_speed_m_s)
         require_non_negative("settle_angular_speed", self.settle_angular_speed)
-        if not (isinstance(self.check_every, int) and self.check_every >= 1):
-            raise ConfigError(f"check_every must be an integer >= 1, got check_every={self.check_every!r}")
+        _require_steps("check_every", self.check_every)
+        if self.disturb_check_every is not None:
+            _require_steps("disturb_check_every", self.disturb_check_every)
+        _require_literal("reference", self.reference, ("squeezed", "initial"))
+        _require_literal("force_mass", self.force_mass, ("simulated", "nominal"))
+        if not isinstance(self.check_closing, bool):
+            raise ConfigError(
+                f"check_closing must be true or false, got check_closing={self.check_closing!r}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,14 +171,22 @@ class SimConfig(Config):
     """Everything the validation stage needs (SI units).
 
     The object's mass is ``object_mass_kg`` (default 0.1 kg, as DexGraspBench) unless
-    ``object_density_kg_m3`` is given; its inertia is the prepared (uniform-density) inertia
-    scaled to that mass. The hands use the export gains ``hand_kp`` (N m/rad), ``hand_kv``
-    and the torque limit ``hand_force_limit`` (N m) of :class:`MujocoExportConfig`.
-    ``max_pregrasp_penetration_m`` rejects a pre-grasp that already cuts into the object.
-    ``hand_self_collision`` keeps contacts between the links of a hand and between two hands
-    (on by default; off roughly halves the step time but lets fingers pass through each
-    other while closing, which changes some verdicts; hand-object and hand-table contacts
-    are always on).
+    ``object_density_kg_m3`` is given. ``object_inertia`` says how the body gets it:
+    ``"prepared"`` (default) gives the body exactly that mass with the prepared
+    (uniform-density) inertia scaled to it; ``"convex_parts"`` gives every convex part the
+    density ``mass / prepared volume`` and lets MuJoCo compute mass, centre of mass and
+    inertia from the parts, as DexGraspBench does (overlapping or bulging parts then weigh
+    more than the configured mass; the configured one stays the "nominal" mass). The hands
+    use the export gains ``hand_kp`` (N m/rad), ``hand_kv``, the torque limit
+    ``hand_force_limit`` (N m) and the contact ``hand_solimp`` of :class:`MujocoExportConfig`.
+    ``max_pregrasp_penetration_m`` rejects a pre-grasp that already cuts into the object;
+    ``max_pregrasp_self_penetration_m`` (``None``: no check) one whose links already cut into
+    each other (or into the other hand). ``hand_self_collision`` keeps contacts between the
+    links of a hand and between two hands (on by default; off roughly halves the step time
+    but lets fingers pass through each other while closing, which changes some verdicts;
+    hand-object and hand-table contacts are always on).
+
+    ``SimConfig.preset(name)`` gives a named protocol (:data:`PRESETS`).
     """
 
     solver: SolverConfig = dataclasses.field(default_factory=SolverConfig)
@@ -163,6 +200,9 @@ class SimConfig(Config):
     hand_force_limit: float = 1.5
     max_pregrasp_penetration_m: float = 0.01
     hand_self_collision: bool = True
+    object_inertia: Literal["prepared", "convex_parts"] = "prepared"
+    hand_solimp: tuple[float, float, float] = (0.95, 0.99, 0.001)
+    max_pregrasp_self_penetration_m: float | None = None
 
     def __post_init__(self) -> None:
         require_positive("object_mass_kg", self.object_mass_kg)
@@ -172,3 +212,65 @@ class SimConfig(Config):
         require_non_negative("hand_kv", self.hand_kv)
         require_positive("hand_force_limit", self.hand_force_limit)
         require_positive("max_pregrasp_penetration_m", self.max_pregrasp_penetration_m)
+        if self.max_pregrasp_self_penetration_m is not None:
+            require_positive("max_pregrasp_self_penetration_m", self.max_pregrasp_self_penetration_m)
+        _require_literal("object_inertia", self.object_inertia, ("prepared", "convex_parts"))
+        si = self.hand_solimp
+        if not (len(si) == 3 and all(0.0 < v < 1.0 for v in si[:2]) and si[0] <= si[1] and si[2] > 0):
+            raise ConfigError(
+                "hand_solimp must be (dmin, dmax, width) with 0 < dmin <= dmax < 1 and width > 0, "
+                f"got hand_solimp={si!r}"
+            )
+
+    @classmethod
+    def preset(cls, name: str) -> SimConfig:
+        """The named validation protocol: ``"synmandex"`` (the defaults) or ``"dexgraspbench"``.
+
+        ``dexgraspbench`` reproduces DexGraspBench's force-closure test (``FCMocap``, its
+        ``main`` branch; the source of each value is in docs/sim.md, "Presets"): friction
+        (0.6, 0.02), MuJoCo's default 100 solver iterations and 2 noslip iterations, hand
+        contact solimp (0.5, 0.99, 0.0001); pre-grasp -> grasp and grasp -> squeeze over 0.4 s
+        each (10 targets held 10 steps of 4 ms); per direction a force of 10 m/s^2 times the
+        nominal 0.1 kg for 2 s, checked every 50 steps against the initial object pose (5 cm,
+        15 degrees), no check while closing, no early end; object mass from the convex parts
+        at the density that gives the prepared mesh 0.1 kg; a pre-grasp whose hand cuts into
+        the object or into itself by more than 1 cm fails.
+
+        Raises:
+            UnknownNameError: ``name`` is not in :data:`PRESETS`.
+        """
+        check_choice("sim preset", name, PRESETS)
+        if name == "synmandex":
+            return cls()
+        return cls(
+            solver=SolverConfig(friction=(0.6, 0.02, 0.0001), iterations=100, noslip_iterations=2),
+            six_dir=SixDirConfig(
+                close_s=0.4,
+                squeeze_s=0.4,
+                disturb_s=2.0,
+                accel_m_s2=10.0,
+                max_displacement_m=0.05,
+                max_rotation_deg=15.0,
+                check_every=10,
+                settle_speed_m_s=0.0,
+                reference="initial",
+                check_closing=False,
+                disturb_check_every=50,
+                force_mass="nominal",
+            ),
+            object_mass_kg=0.1,
+            object_inertia="convex_parts",
+            hand_solimp=(0.5, 0.99, 0.0001),
+            max_pregrasp_penetration_m=0.01,
+            max_pregrasp_self_penetration_m=0.01,
+        )
+
+
+def _require_steps(name: str, value: object) -> None:
+    if not (isinstance(value, int) and not isinstance(value, bool) and value >= 1):
+        raise ConfigError(f"{name} must be an integer >= 1, got {name}={value!r}")
+
+
+def _require_literal(name: str, value: object, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ConfigError(f"{name} must be one of {list(choices)}, got {name}={value!r}")

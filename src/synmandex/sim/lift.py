@@ -23,14 +23,11 @@ from synmandex.sim.protocol import (
     Verdict,
     approach_and_squeeze,
     interpolate_phase,
+    never_stop,
     verdict_from_phases,
 )
 from synmandex.sim.record import GraspRecord
 from synmandex.sim.scene import Scene, pose7, quat_angle_deg
-
-
-def _never(_: PoseTracker) -> bool:
-    return False
 
 
 def run_lift(scene: Scene, record: GraspRecord, config: SimConfig) -> Verdict:
@@ -42,14 +39,14 @@ def run_lift(scene: Scene, record: GraspRecord, config: SimConfig) -> Verdict:
         scene.step(max(1, round(c.settle_s / dt)))
     ref7 = scene.object_pose7()
     tracker = PoseTracker(scene, ref7)
-    phases = approach_and_squeeze(scene, record, tracker, c.close_s, c.squeeze_s, config, 5, _never)
+    phases = approach_and_squeeze(scene, record, tracker, c.close_s, c.squeeze_s, config, 5, never_stop)
     if not phases[-1].passed:
         return verdict_from_phases("lift", phases, record.source)
     start7 = [pose7(h.T_world_wrist_squeeze) for h in record.hands]
     end7 = [np.concatenate([p[:3] + np.array([0.0, 0.0, c.lift_m]), p[3:]]) for p in start7]
     q = [h.q_squeeze for h in record.hands]
     tracker.reset()
-    interpolate_phase(scene, start7, end7, q, q, round(c.lift_s / dt), tracker, 10, _never)
+    interpolate_phase(scene, start7, end7, q, q, round(c.lift_s / dt), tracker, 10, never_stop)
     if c.hold_s > 0:
         scene.step(max(1, round(c.hold_s / dt)))
     p = scene.object_pose7()

@@ -19,12 +19,15 @@ from synmandex.sim.scene import Scene, pose7, quat_angle_deg, slerp
 
 ProtocolName = Literal["six-dir", "lift"]
 PROTOCOL_NAMES: tuple[str, ...] = ("six-dir", "lift")
+#: Phases that check the pre-grasp before anything moves (their displacement is a penetration).
+PREGRASP_PHASES: tuple[str, ...] = ("pregrasp", "pregrasp_self")
 
 
 @dataclasses.dataclass(frozen=True)
 class PhaseResult:
     """The object's largest displacement (m) and rotation (degrees) from its reference pose
-    during one phase (``pregrasp``, ``grasp``, ``squeeze``, ``+x`` ... ``-z``, ``lift``)."""
+    during one phase (``grasp``, ``squeeze``, ``+x`` ... ``-z``, ``lift``); for the pre-grasp
+    checks (``pregrasp``, ``pregrasp_self``) the displacement is the penetration (m)."""
 
     name: str
     displacement_m: float
@@ -88,6 +91,11 @@ class PoseTracker:
         return disp, rot
 
 
+def never_stop(_: PoseTracker) -> bool:
+    """A ``stop`` test that never fires (the phase only records its figures)."""
+    return False
+
+
 def interpolate_phase(
     scene: Scene,
     start7: Sequence[np.ndarray],
@@ -131,8 +139,12 @@ def approach_and_squeeze(
     check_every: int,
     stop: Callable[[PoseTracker], bool],
 ) -> list[PhaseResult]:
-    """Pre-grasp (penetration check), pre-grasp -> grasp, grasp -> squeeze. Returns the
-    phases run; the last one failed if the list ends with ``passed=False``."""
+    """Pre-grasp (penetration checks), pre-grasp -> grasp, grasp -> squeeze. Returns the
+    phases run; the last one failed if the list ends with ``passed=False``.
+
+    Phases: ``pregrasp`` (hand-object penetration as its displacement), ``pregrasp_self``
+    (the hands' self-penetration; only when ``config.max_pregrasp_self_penetration_m`` is
+    set), ``grasp`` and ``squeeze``."""
     dt = config.solver.timestep
     phases: list[PhaseResult] = []
     pen = scene.hand_object_penetration()
@@ -140,6 +152,12 @@ def approach_and_squeeze(
     phases.append(PhaseResult("pregrasp", pen, 0.0, ok))
     if not ok:
         return phases
+    if config.max_pregrasp_self_penetration_m is not None:
+        self_pen = scene.hand_self_penetration()
+        ok = self_pen <= config.max_pregrasp_self_penetration_m
+        phases.append(PhaseResult("pregrasp_self", self_pen, 0.0, ok))
+        if not ok:
+            return phases
     pre7 = [pose7(h.T_world_wrist_pregrasp) for h in record.hands]
     grasp7 = [pose7(h.T_world_wrist_grasp) for h in record.hands]
     sq7 = [pose7(h.T_world_wrist_squeeze) for h in record.hands]
@@ -162,7 +180,7 @@ def approach_and_squeeze(
 def verdict_from_phases(protocol: str, phases: Sequence[PhaseResult], source: str) -> Verdict:
     """Combine phases: passed iff all passed; the first failing one is ``failed_phase``."""
     failed = next((p.name for p in phases if not p.passed), None)
-    moving = [p for p in phases if p.name != "pregrasp"]
+    moving = [p for p in phases if p.name not in PREGRASP_PHASES]
     return Verdict(
         passed=failed is None,
         protocol=protocol,

@@ -7,7 +7,9 @@ once and is reused for every grasp of that object and hand set: :meth:`Scene.res
 record's pre-grasp into a fresh state, so results never depend on earlier grasps.
 
 Layout: world ``<option>`` from :class:`SolverConfig`; an optional table plane at z = 0; the
-body ``object`` (free joint, explicit inertial at the configured mass); per hand the mocap
+body ``object`` (free joint; an explicit inertial at the configured mass, or with
+``object_inertia="convex_parts"`` no inertial and a density on every part, the configured
+mass kept as the custom numeric ``object_nominal_mass_kg``); per hand the mocap
 body ``<hand>_mocap`` welded to the hand's root body (free joint), position actuators
 ``act_<joint>``, keypoint sites ``<hand>_kp_<name>``. Names come from the hand descriptions,
 so two hands must differ in name.
@@ -33,6 +35,7 @@ if TYPE_CHECKING:  # torch-free at run time, so that validation workers need no 
     from synmandex.objects import MassProperties
 
 OBJECT_BODY = "object"
+NOMINAL_MASS = "object_nominal_mass_kg"  # custom numeric of a scene whose parts carry the mass
 
 # hand MJCF text per hand model and export settings, kept while the model lives
 _HAND_MJCF: weakref.WeakKeyDictionary[HandModel, dict[MujocoExportConfig, str]] = weakref.WeakKeyDictionary()
@@ -93,7 +96,8 @@ def scene_xml(
     if table:
         fr = " ".join(f"{f:g}" for f in s.friction)
         ET.SubElement(world, "geom", name="table", type="plane", size="1 1 0.01", friction=fr, condim="3")
-    mj = object_mjcf(OBJECT_BODY, obj.parts, scaled_mass(obj.mass, config), friction=s.friction)
+    mass = scaled_mass(obj.mass, config)
+    mj = object_mjcf(OBJECT_BODY, obj.parts, mass, friction=s.friction)
     for el in ET.fromstring(f"<a>{mj.assets}</a>"):
         asset.append(el)
     body = ET.fromstring(mj.body)
@@ -101,6 +105,8 @@ def scene_xml(
         geom.set("condim", str(s.condim))
         geom.set("contype", "1")
         geom.set("conaffinity", "3")  # collides with hands (type 2) and the table (type 1)
+    if config.object_inertia == "convex_parts":
+        _mass_from_parts(root, body, mass)
     world.append(body)
     export = MujocoExportConfig(
         kp=config.hand_kp,
@@ -108,6 +114,7 @@ def scene_xml(
         force_limit=config.hand_force_limit,
         friction=s.friction,
         condim=s.condim,
+        solimp=config.hand_solimp,
         timestep=s.timestep,
     )
     for hand in hands:
@@ -119,6 +126,20 @@ def scene_xml(
         if len(part) == 0:
             root.remove(part)
     return ET.tostring(root, encoding="unicode")
+
+
+def _mass_from_parts(root: ET.Element, body: ET.Element, mass: MassProperties) -> None:
+    """Let MuJoCo compute the object's mass and inertia from its convex parts: drop the
+    explicit inertial, give every part the density that gives the prepared volume ``mass``
+    (``mass.mass_kg / mass.volume_m3``), and keep ``mass.mass_kg`` as the scene's nominal mass."""
+    inertial = body.find("inertial")
+    if inertial is not None:
+        body.remove(inertial)
+    density = mass.mass_kg / mass.volume_m3
+    for geom in body.iter("geom"):
+        geom.set("density", f"{density:.17g}")
+    custom = ET.SubElement(root, "custom")
+    ET.SubElement(custom, "numeric", name=NOMINAL_MASS, data=f"{mass.mass_kg:.17g}")
 
 
 def _merge_hand(
@@ -216,6 +237,12 @@ class Scene:
         self._index = [self._hand_index(h) for h in self.hands]
         self._geom_is_object = np.zeros(m.ngeom, bool)
         self._geom_is_object[self.object_geoms] = True
+        self._geom_is_hand = np.zeros(m.ngeom, bool)
+        for idx in self._index:
+            self._geom_is_hand[idx.geoms] = True
+        nid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_NUMERIC, NOMINAL_MASS)
+        #: the configured object mass (kg); the body's mass unless its parts carry the mass
+        self.object_nominal_mass = float(m.numeric_data[m.numeric_adr[nid]]) if nid >= 0 else self.object_mass
 
     def _hand_index(self, hand: HandLayout) -> _HandIndex:
         mujoco, m = self._mj, self.model
@@ -302,6 +329,15 @@ class Scene:
             table = 0
         mask = (obj1 ^ obj2) & (g1 != table) & (g2 != table)
         return float(max(0.0, -dist[mask].min())) if mask.any() else 0.0
+
+    def hand_self_penetration(self) -> float:
+        """Deepest penetration (m, >= 0) among the current contacts between two hand geoms
+        (links of one hand, or of two hands); pairs the scene excludes never touch."""
+        d = self.data
+        g1 = d.contact.geom1[: d.ncon]
+        g2 = d.contact.geom2[: d.ncon]
+        mask = self._geom_is_hand[g1] & self._geom_is_hand[g2]
+        return float(max(0.0, -d.contact.dist[: d.ncon][mask].min())) if mask.any() else 0.0
 
     def get_state(self) -> np.ndarray:
         """The full physics state (for restoring between disturbance directions)."""
