@@ -236,3 +236,20 @@ def test_cli_report_renders_without_mujoco_gl_set(tmp_path: Path) -> None:
     summary = json.loads(proc.stdout)
     assert summary["funnel"]["lift_admitted"] >= 1  # there is an admitted grasp to render
     assert "data:image/png;base64," in Path(summary["report_html"]).read_text()
+
+
+@pytest.mark.slow
+def test_report_json_has_the_rates_and_the_cost_of_the_job(tmp_path: Path) -> None:
+    s = generate(["box"], tiny(seeds=4, iterations=8), tmp_path, workers=1, html=False)
+    rep = json.loads((tmp_path / "report.json").read_text())
+    entry = open_dataset(tmp_path).entry("box")
+    adm = rep["admission"]
+    assert {k: adm["counts"][k] for k in FUNNEL_STAGES} == s.funnel
+    optimised = entry.first_failed != "retarget"
+    assert np.isfinite(entry.metrics["g1"][optimised]).all()  # g1 is measured for every optimised one
+    assert adm["counts"]["fc"] == int(np.sum(entry.metrics["g1"][optimised] > 0))
+    cost = rep["cost"]
+    assert (cost["mode"], cost["prior"], cost["admitted"]) == ("right", "random", s.funnel["lift_admitted"])
+    assert cost["object_seconds"] == entry.provenance["seconds"]["total"]
+    assert cost["run_seconds"] == pytest.approx(s.seconds, abs=1e-3)
+    assert 0 < cost["cpu_seconds"] < 4 * s.seconds  # this process, one torch thread, plus workers

@@ -23,6 +23,14 @@ from typing import Any
 import numpy as np
 
 from synmandex._io import atomic_write_bytes
+from synmandex.dataset.rates import (
+    RATE_DEFINITIONS,
+    FunnelRates,
+    RunCost,
+    funnel_rates,
+    object_seconds,
+    per_admitted,
+)
 from synmandex.dataset.schema import FAILURE_LABELS, FAILURE_STAGE, FUNNEL_STAGES, ObjectEntry, funnel_counts
 from synmandex.dataset.store import Dataset, open_dataset
 from synmandex.errors import ConfigError, SynmandexError
@@ -49,15 +57,11 @@ def _failures(first_failed: np.ndarray) -> dict[str, int]:
     return {lab: int(np.sum(first_failed == lab)) for lab in FAILURE_LABELS}
 
 
-def _object_seconds(e: ObjectEntry) -> float | None:
-    s = e.provenance.get("seconds")
-    if isinstance(s, Mapping):
-        return float(sum(float(v) for v in s.values()))
-    return float(s) if isinstance(s, int | float) else None
-
-
 def report_json(
-    dataset: Dataset, seconds: float | None = None, config: Mapping[str, Any] | None = None
+    dataset: Dataset,
+    seconds: float | None = None,
+    config: Mapping[str, Any] | None = None,
+    cpu_seconds: float | None = None,
 ) -> dict[str, Any]:
     """The ``report.json`` dict of a dataset (shape in docs/dataset.md, "Report").
 
@@ -65,35 +69,53 @@ def report_json(
         dataset: an open dataset.
         seconds: the run's wall time (the job measures it); ``None`` if unknown.
         config: the run's config; default ``dataset.meta["config"]``.
+        cpu_seconds: the job's CPU seconds (the job measures them); ``None`` if unknown.
 
     Returns:
-        ``funnel``, ``per_object`` (``funnel``, ``failures``, ``metrics``, ``seconds`` from the
-        entry's provenance), ``overall`` (``failures``, ``metrics``), ``mode``, ``prior``,
-        ``hands``, ``seconds``, ``config``. Metric statistics are over the finite values, all
-        candidates that reached the stage measuring them.
+        ``funnel``, ``admission`` (:meth:`FunnelRates.to_dict`: counts, rates against the
+        paper's denominators, the denominators), ``per_object`` (``funnel``, ``admission``,
+        ``failures``, ``metrics``, ``seconds`` from the entry's provenance,
+        ``seconds_per_admitted``), ``overall`` (``failures``, ``metrics``), ``cost``
+        (:meth:`RunCost.to_dict`), ``mode``, ``prior``, ``hands``, ``seconds``, ``config``.
+        Metric statistics are over the finite values, all candidates that reached the stage
+        measuring them.
     """
     per_object: dict[str, Any] = {}
     labels: list[np.ndarray] = []
     metrics: dict[str, list[np.ndarray]] = {}
+    rates: list[FunnelRates] = []
+    provenances: list[Mapping[str, Any]] = []
     for e in dataset:
         labels.append(e.first_failed)
         for k, v in e.metrics.items():
             metrics.setdefault(k, []).append(np.asarray(v, np.float64))
+        r = funnel_rates(e.first_failed, e.metrics["g1"])
+        rates.append(r)
+        provenances.append(e.provenance)
+        s = object_seconds(e.provenance)
         per_object[e.name] = {
             "funnel": funnel_counts(e.first_failed),
+            "admission": r.to_dict(),
             "failures": _failures(e.first_failed),
             "metrics": {k: metric_stats(v) for k, v in e.metrics.items()},
-            "seconds": _object_seconds(e),
+            "seconds": s,
+            "seconds_per_admitted": per_admitted(s, r.lift_admitted),
         }
     all_labels = np.concatenate(labels) if labels else np.zeros(0, dtype="<U1")
     meta = dataset.meta
+    total = FunnelRates.total(rates)
+    cost = RunCost.of_entries(
+        provenances, total.lift_admitted, meta.get("mode"), meta.get("prior"), seconds, cpu_seconds
+    )
     return {
         "funnel": {s: sum(o["funnel"][s] for o in per_object.values()) for s in FUNNEL_STAGES},
+        "admission": total.to_dict(),
         "per_object": per_object,
         "overall": {
             "failures": _failures(all_labels),
             "metrics": {k: metric_stats(np.concatenate(v)) for k, v in metrics.items()},
         },
+        "cost": cost.to_dict(),
         "mode": meta.get("mode"),
         "prior": meta.get("prior"),
         "hands": meta.get("hands"),
@@ -152,6 +174,35 @@ def _funnel_svg(funnel: Mapping[str, int]) -> str:
     h = row_h * len(FUNNEL_STAGES)
     svg = f'<svg xmlns="http://www.w3.org/2000/svg" width="{label_w + bar_w + 60}" height="{h}">'
     return svg + "".join(parts) + "</svg>"
+
+
+#: The rates the per-object table shows (the paper's table ``admission``).
+PER_OBJECT_RATES = ("fc_of_optimised", "ik_of_grounded", "lift_of_grounded")
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100.0 * x:.1f}%"
+
+
+def _rates_table(admission: Mapping[str, Any]) -> str:
+    """One row per rate: name, numerator and denominator (names and counts), the rate."""
+    counts = admission.get("counts", {})
+    rows = []
+    for name, value in admission.get("rates", {}).items():
+        num, den = admission.get("denominators", {}).get(name, RATE_DEFINITIONS.get(name, ("?", "?")))
+        rows.append([name, f"{num} {counts.get(num, '-')}", f"{den} {counts.get(den, '-')}", _pct(value)])
+    return _table(["rate", "numerator", "denominator", "value"], rows)
+
+
+def _cost_table(cost: Mapping[str, Any]) -> str:
+    keys = (
+        "mode", "prior", "objects", "admitted", "cpu_seconds", "cpu_seconds_per_admitted", "object_seconds",
+        "object_seconds_per_admitted", "run_seconds", "run_seconds_per_admitted",
+    )  # fmt: skip
+    rows = [[k, cost.get(k)] for k in keys]
+    stages = cost.get("stage_seconds") or {}
+    rows += [[f"stage {k} seconds", v] for k, v in stages.items()]
+    return _table(["", ""], rows, left=2)
 
 
 def _img(image: np.ndarray, caption: str) -> str:
@@ -220,6 +271,37 @@ def _metric_rows(metrics: Mapping[str, Mapping[str, Any]]) -> list[list[Any]]:
     ]
 
 
+def _load_report(run: Path, ds: Dataset) -> dict[str, Any]:
+    """``RUN_DIR/report.json`` (or :func:`report_json` of the dataset without one); the rates and
+    cost of a report.json written before they existed are computed from the dataset."""
+    path = run / REPORT_JSON
+    if not path.is_file():
+        return report_json(ds)
+    try:
+        rep: dict[str, Any] = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: not JSON ({exc})") from exc
+    if "funnel" not in rep:
+        raise ConfigError(f"{path}: no 'funnel' key; expected the report_json() shape")
+    if "admission" not in rep or "cost" not in rep:
+        fresh = report_json(ds, seconds=rep.get("seconds"))
+        rep = {**rep, "admission": fresh["admission"], "cost": fresh["cost"]}
+        for name, o in rep.get("per_object", {}).items():
+            if name in fresh["per_object"]:
+                o.setdefault("admission", fresh["per_object"][name]["admission"])
+    return rep
+
+
+def _object_row(name: str, o: Mapping[str, Any], metric_names: list[str]) -> list[Any]:
+    """One per-object table row: funnel, the paper's rates, failures, metric means, seconds."""
+    fails = ", ".join(f"{k} {v}" for k, v in o.get("failures", {}).items() if v)
+    means = [o.get("metrics", {}).get(m, {}).get("mean") for m in metric_names]
+    obj_rates = o.get("admission", {}).get("rates", {})
+    funnel = [o["funnel"].get(s) for s in FUNNEL_STAGES]
+    rates = [_pct(obj_rates.get(k)) for k in PER_OBJECT_RATES]
+    return [name, *funnel, *rates, fails or "-", *means, o.get("seconds"), o.get("seconds_per_admitted")]
+
+
 def write_report_html(
     run_dir: str | Path, renders_per_object: int = 3, size: tuple[int, int] = (200, 150), renders: bool = True
 ) -> Path:
@@ -238,22 +320,13 @@ def write_report_html(
     t0 = time.perf_counter()
     run = Path(run_dir)
     ds = open_dataset(run)
-    path = run / REPORT_JSON
-    if path.is_file():
-        try:
-            rep = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise ConfigError(f"{path}: not JSON ({exc})") from exc
-        if "funnel" not in rep:
-            raise ConfigError(f"{path}: no 'funnel' key; expected the report_json() shape")
-    else:
-        rep = report_json(ds)
+    rep = _load_report(run, ds)
     funnel = rep["funnel"]
     top = max(1, int(funnel.get("proposals", 0)))
     title = f"synmandex report: {html.escape(str(run))}"
     out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{title}</title>"]
     out.append(f"<style>{_CSS}</style></head><body><h1>synmandex run report</h1>")
-    info = [
+    info: list[list[Any]] = [
         ["run", str(run)], ["hands", rep.get("hands")], ["mode", rep.get("mode")],
         ["prior", rep.get("prior")], ["objects", len(ds.objects)], ["seconds", rep.get("seconds")],
         ["package", ds.package_version], ["meta hash", ds.meta_hash],
@@ -263,17 +336,18 @@ def write_report_html(
     rows = [[s, funnel.get(s, 0), f"{100.0 * funnel.get(s, 0) / top:.1f}%"] for s in FUNNEL_STAGES]
     out.append(_table(["stage", "candidates", "of proposals"], rows))
     out.append(_funnel_svg(funnel))
+    out.append("<h2>Admission rates (the paper's denominators)</h2>")
+    out.append(_rates_table(rep["admission"]))
+    out.append("<h2>Cost</h2>")
+    out.append(_cost_table(rep["cost"]))
     per_object = rep.get("per_object", {})
     metric_names = sorted({k for o in per_object.values() for k in o.get("metrics", {})})
     out.append("<h2>Per object</h2>")
-    header = ["object", *FUNNEL_STAGES, "failures", *(f"mean {m}" for m in metric_names), "seconds"]
-    rows = []
-    for name, o in per_object.items():
-        fails = ", ".join(f"{k} {v}" for k, v in o.get("failures", {}).items() if v)
-        means = [o.get("metrics", {}).get(m, {}).get("mean") for m in metric_names]
-        rows.append(
-            [name, *(o["funnel"].get(s) for s in FUNNEL_STAGES), fails or "-", *means, o.get("seconds")]
-        )
+    header = [
+        "object", *FUNNEL_STAGES, *PER_OBJECT_RATES, "failures", *(f"mean {m}" for m in metric_names),
+        "seconds", "s / admitted",
+    ]  # fmt: skip
+    rows = [_object_row(name, o, metric_names) for name, o in per_object.items()]
     out.append(_table(header, rows))
     overall = rep.get("overall", {})
     out.append("<h2>Failures (first gate failed)</h2>")

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from synmandex.dataset.rates import FunnelRates, funnel_rates
 from synmandex.dataset.schema import FAILURE_LABELS, SCHEMA_VERSION, ObjectEntry, check_entry, funnel_counts
 from synmandex.errors import AssetNotFoundError, ConfigError, DatasetError, DatasetMismatchError
 
@@ -294,6 +295,30 @@ class Dataset:
 
         g = zarr.open_group(store=str(self._group(name)), mode="r", zarr_format=3)
         return np.asarray(_read_array(g, "first_failed", str(self._group(name))) == "", dtype=bool)
+
+    def rates(self, name: str) -> FunnelRates:
+        """Object ``name``'s :class:`~synmandex.dataset.rates.FunnelRates` (reads ``first_failed``
+        and ``metrics/g1`` only)."""
+        import zarr
+
+        where = str(self._group(name))
+        g = zarr.open_group(store=where, mode="r", zarr_format=3)
+        try:
+            mg = g[METRICS]
+        except KeyError:
+            raise DatasetError(f"{where}: missing group {METRICS!r}") from None
+        return funnel_rates(
+            _read_array(g, "first_failed", where), _read_array(mg, "g1", f"{where}/{METRICS}")
+        )
+
+    def provenance(self, name: str) -> dict[str, Any]:
+        """Object ``name``'s ``provenance`` attribute, read without the arrays."""
+        import zarr
+
+        g = zarr.open_group(store=str(self._group(name)), mode="r", zarr_format=3)
+        if "provenance" not in g.attrs:
+            raise DatasetError(f"{self._group(name)}: object group lacks attribute 'provenance'")
+        return dict(_attrs(g)["provenance"])
 
     def summary(self, name: str) -> dict[str, Any]:
         """The counts recorded at commit (``n``, ``admitted``, ``funnel``, ``failures``,

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from synmandex.dataset.rates import FunnelRates, RunCost, object_seconds, per_admitted
 from synmandex.dataset.schema import FUNNEL_STAGES, ObjectEntry, check_entry, funnel_counts
 from synmandex.dataset.store import Dataset, open_dataset
 from synmandex.errors import AssetNotFoundError, DatasetError
@@ -116,10 +117,27 @@ def validate_dataset(run_dir: str | Path) -> list[str]:
 
 
 def dataset_info(ds: Dataset) -> dict[str, Any]:
-    """Per object ``n``, ``admitted``, ``funnel``, ``failures`` (from the commit summaries), the
-    total ``funnel`` and the run's meta."""
-    per_object = {name: ds.summary(name) for name in ds.objects}
+    """Per object ``n``, ``admitted``, ``funnel``, ``failures`` (from the commit summaries) and
+    ``admission`` (:meth:`~synmandex.dataset.rates.FunnelRates.to_dict`, from the labels and
+    ``g1``), the total ``funnel`` and ``admission``, the ``cost`` (from the entries'
+    provenance; no run or CPU seconds: report.json has the job's) and the run's meta."""
+    per_object: dict[str, dict[str, Any]] = {}
+    rates: list[FunnelRates] = []
+    provenances: list[dict[str, Any]] = []
+    for name in ds.objects:
+        r = ds.rates(name)
+        rates.append(r)
+        provenances.append(ds.provenance(name))
+        seconds = object_seconds(provenances[-1])
+        per_object[name] = {
+            **ds.summary(name),
+            "admission": r.to_dict(),
+            "seconds": seconds,
+            "seconds_per_admitted": per_admitted(seconds, r.lift_admitted),
+        }
     total = {s: sum(int(o["funnel"][s]) for o in per_object.values()) for s in FUNNEL_STAGES}
+    overall = FunnelRates.total(rates)
+    cost = RunCost.of_entries(provenances, overall.lift_admitted, ds.meta.get("mode"), ds.meta.get("prior"))
     return {
         "run_dir": str(ds.run_dir),
         "schema_version": ds.schema_version,
@@ -130,6 +148,8 @@ def dataset_info(ds: Dataset) -> dict[str, Any]:
         "candidates": sum(int(o["n"]) for o in per_object.values()),
         "admitted": sum(int(o["admitted"]) for o in per_object.values()),
         "funnel": total,
+        "admission": overall.to_dict(),
+        "cost": cost.to_dict(),
         "stale": list(ds.stale),
         "per_object": per_object,
     }

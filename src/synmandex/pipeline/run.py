@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from synmandex._io import atomic_write
+from synmandex.cputime import process_tree_cpu_seconds
 from synmandex.dataset.schema import FUNNEL_STAGES, ObjectEntry
 from synmandex.errors import AssetNotFoundError, ConfigError, DatasetError
 from synmandex.pipeline.config import GenerateConfig
@@ -148,7 +149,7 @@ def generate(
     from synmandex.dataset import DatasetWriter
     from synmandex.sim.evaluate import default_workers
 
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), process_tree_cpu_seconds()
     sources = resolve_objects(objects)
     run_dir = Path(out)
     names = [entry_name(s) for s in sources]
@@ -193,7 +194,9 @@ def generate(
                     for f in ready:
                         commit(f.result())
     seconds = time.perf_counter() - t0
-    report = write_report(run_dir, config, seconds)
+    # CPU of the whole job, unknown for Ray tasks and for objects committed by an earlier invocation
+    cpu = None if ray_address is not None or skipped else process_tree_cpu_seconds() - cpu0
+    report = write_report(run_dir, config, seconds, cpu)
     html_path = None
     if html:
         from synmandex.dataset.report import write_report_html
@@ -232,11 +235,16 @@ def _run_ray(todo: Sequence[str], cfg_json: str, address: str, commit: Callable[
             ray.shutdown()
 
 
-def write_report(run_dir: Path, config: GenerateConfig, seconds: float) -> dict[str, Any]:
+def write_report(
+    run_dir: Path, config: GenerateConfig, seconds: float, cpu_seconds: float | None = None
+) -> dict[str, Any]:
     """Write ``report.json`` from the stored entries (atomically); returns it."""
     from synmandex.dataset import open_dataset
     from synmandex.dataset.report import report_json
 
-    report = report_json(open_dataset(run_dir), seconds=round(seconds, 3), config=config.to_dict())
+    cpu = None if cpu_seconds is None else round(cpu_seconds, 3)
+    report = report_json(
+        open_dataset(run_dir), seconds=round(seconds, 3), config=config.to_dict(), cpu_seconds=cpu
+    )
     atomic_write(run_dir / "report.json", lambda p: p.write_text(json.dumps(report, indent=2) + "\n"))
     return report
