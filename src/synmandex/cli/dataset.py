@@ -4,13 +4,68 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
 from synmandex.errors import check_choice
 
 EXPORT_FORMATS = ("dexgraspbench",)
+
+
+#: The per-object columns of ``dataset info``: rate key, column header.
+INFO_RATE_COLUMNS = (
+    ("fc_of_optimised", "FC/optimised"),
+    ("ik_of_grounded", "IK/grounded"),
+    ("lift_of_grounded", "lift/grounded"),
+    ("admitted_of_proposals", "admitted/proposals"),
+)
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100.0 * x:.1f}%"
+
+
+def _print_rates(info: dict[str, Any]) -> None:
+    """The run's rates (one row per rate, with its numerator and denominator) and a per-object
+    table of the paper's three rates, as rich tables."""
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(highlight=False)
+    if not console.is_terminal:
+        console.width = 160
+    adm = info["admission"]
+    counts = adm["counts"]
+    table = Table(title="admission rates (the paper's denominators)", title_justify="left")
+    for col in ("rate", "numerator", "denominator", "value"):
+        table.add_column(col, justify="left" if col == "rate" else "right")
+    for name, value in adm["rates"].items():
+        num, den = adm["denominators"][name]
+        table.add_row(name, f"{num} {counts[num]}", f"{den} {counts[den]}", _pct(value))
+    console.print(table)
+    per = Table(title="per object", title_justify="left")
+    per.add_column("object", justify="left")
+    for col in ("proposals", "optimised", "grounded", "admitted", *(h for _, h in INFO_RATE_COLUMNS)):
+        per.add_column(col, justify="right")
+    per.add_column("s/admitted", justify="right")
+    rows = [(name, o["admission"], o["seconds_per_admitted"]) for name, o in info["per_object"].items()]
+    for name, a, spa in [*rows, ("all", adm, info["cost"]["object_seconds_per_admitted"])]:
+        c = a["counts"]
+        per.add_row(
+            name, str(c["proposals"]), str(c["optimised"]), str(c["grounded"]), str(c["lift_admitted"]),
+            *(_pct(a["rates"][k]) for k, _ in INFO_RATE_COLUMNS), _num(spa),
+        )  # fmt: skip
+    console.print(per)
+    cost = info["cost"]
+    console.print(
+        f"cost ({cost['mode']}, prior {cost['prior']}): object seconds {_num(cost['object_seconds'])}, "
+        f"{_num(cost['object_seconds_per_admitted'])} per admitted demonstration"
+    )
+
+
+def _num(x: float | None) -> str:
+    return "-" if x is None else f"{x:.2f}"
 
 
 def register(app: typer.Typer) -> None:
@@ -25,8 +80,9 @@ def register(app: typer.Typer) -> None:
         run_dir: Annotated[Path, typer.Argument(help="A generation run folder.")],
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     ) -> None:
-        """Objects, candidates, admitted grasps and the funnel; JSON keys: objects, candidates,
-        admitted, funnel, per_object, meta, schema_version, stale."""
+        """Objects, candidates, admitted grasps, the funnel and its rates against the paper's
+        denominators; JSON keys: objects, candidates, admitted, funnel, admission (counts,
+        rates, denominators), cost, per_object, meta, schema_version, stale."""
         from synmandex.dataset import dataset_info, open_dataset
 
         info = dataset_info(open_dataset(run_dir))
@@ -42,6 +98,7 @@ def register(app: typer.Typer) -> None:
         typer.echo("  funnel: " + ", ".join(f"{k} {v}" for k, v in info["funnel"].items()))
         for name, row in info["per_object"].items():
             typer.echo(f"  {name:<24} {row['admitted']:>5}/{row['n']:<5} failures: {row['failures']}")
+        _print_rates(info)
         if info["stale"]:
             typer.echo(f"  {len(info['stale'])} half-written group(s) from an interrupted writer (ignored)")
 
