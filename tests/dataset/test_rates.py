@@ -99,8 +99,8 @@ def test_total_equals_the_rates_of_all_candidates() -> None:
 def test_bad_counts_and_shapes_are_refused() -> None:
     with pytest.raises(DatasetError, match=r"must not grow: ik_valid = 5 > stable = 4"):
         FunnelRates.from_counts({**COUNTS, "ik_valid": 5})
-    with pytest.raises(DatasetError, match="grounded = 5 > fc = 4"):
-        FunnelRates.from_counts({**COUNTS, "fc": 4})
+    with pytest.raises(DatasetError, match="fc = 9 > optimised = 8"):
+        FunnelRates.from_counts({**COUNTS, "fc": 9})
     with pytest.raises(DatasetError, match=r"optimised \(7\) must equal retargeted \(8\)"):
         FunnelRates.from_counts({**COUNTS, "optimised": 7})
     with pytest.raises(DatasetError, match="exactly the keys"):

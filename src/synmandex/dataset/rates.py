@@ -77,7 +77,8 @@ class FunnelRates:
 
     Raises:
         DatasetError: a negative count, or counts that do not shrink along the funnel
-            (``fc`` lies between ``grounded`` and ``optimised``; ``optimised == retargeted``).
+            (``fc <= optimised == retargeted``). ``fc >= grounded`` holds while the FC gate
+            tests the stored ``g1``, but is not required of the counts.
     """
 
     proposals: int
@@ -96,7 +97,7 @@ class FunnelRates:
         if self.optimised != self.retargeted:
             raise DatasetError(f"optimised ({self.optimised}) must equal retargeted ({self.retargeted})")
         chain = ("proposals", "retargeted", "grounded", "stable", "ik_valid", "lift_admitted")
-        for a, b in (*itertools.pairwise(chain), ("optimised", "fc"), ("fc", "grounded")):
+        for a, b in (*itertools.pairwise(chain), ("optimised", "fc")):
             if c[b] > c[a]:
                 raise DatasetError(f"funnel counts must not grow: {b} = {c[b]} > {a} = {c[a]}")
 
