@@ -219,7 +219,8 @@ def test_cli_generate_sim_preset(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
         res = CliRunner().invoke(build_app(), [*args, *extra])
         assert res.exit_code == 0, res.output
     plain, dgb, ours = seen
-    assert plain.sim == ours.sim == SimConfig()
-    assert dgb.sim == DGB
+    derive = GenerateConfig().sim.derive  # the preset sets the protocol; the run keeps its derivation
+    assert plain.sim == ours.sim == dataclasses.replace(SimConfig(), derive=derive)
+    assert dgb.sim == dataclasses.replace(DGB, derive=derive)
     assert dgb.config_hash() != plain.config_hash() == ours.config_hash()
     assert main([*args, "--sim-preset", "fast"]) == 2

@@ -44,7 +44,8 @@ def register(app: typer.Typer) -> None:
             str | None,
             typer.Option(
                 "--sim-preset",
-                help="Six-direction validation: synmandex or dexgraspbench (replaces the config's sim).",
+                help="Six-direction validation protocol: synmandex or dexgraspbench (the config's "
+                "pre-grasp derivation is kept).",
             ),
         ] = None,
         resume: Annotated[
@@ -86,7 +87,9 @@ def register(app: typer.Typer) -> None:
         if sim_preset is not None:
             from synmandex.sim.config import SimConfig
 
-            cfg = dataclasses.replace(cfg, sim=SimConfig.preset(sim_preset))
+            # the protocol is the preset's; how pre-grasps are derived stays the run's
+            preset = dataclasses.replace(SimConfig.preset(sim_preset), derive=cfg.sim.derive)
+            cfg = dataclasses.replace(cfg, sim=preset)
         if iterations is not None:
             g = cfg.grasp
             cfg = dataclasses.replace(

@@ -11,7 +11,7 @@ from synmandex.config import Config
 from synmandex.errors import ConfigError
 from synmandex.grasp.config import EnergyConfig, GraspConfig
 from synmandex.retarget.solve import RetargetConfig
-from synmandex.sim.config import SimConfig
+from synmandex.sim.config import DeriveConfig, SimConfig
 
 MODES = ("bimanual", "right", "left")
 PRIORS = ("human", "random", "retarget-only")
@@ -52,7 +52,10 @@ class GenerateConfig(Config):
     heading on the table is the best of ``placement_yaws`` headings for the arms (1: keep
     the object's default heading). The default grasp settings keep the hands
     ``table_margin_m`` = 12 mm above the table, beyond the arm IK's 10 mm collision margin,
-    so that IK does not trade wrist accuracy for table clearance. ``hand`` is a hand family: the run uses
+    so that IK does not trade wrist accuracy for table clearance. The floating-hand check
+    approaches and squeezes with configurations derived from each grasp's contacts
+    (``sim.derive.method = "contact"``, :mod:`synmandex.sim.derive`). ``hand`` is a hand
+    family: the run uses
     ``{hand}_right`` and/or ``{hand}_left`` as ``mode`` asks. ``seed`` and the object's name
     give every random draw (:func:`object_seed`), so an object's entry does not depend on
     which other objects run or in which order.
@@ -70,7 +73,9 @@ class GenerateConfig(Config):
     grasp: GraspConfig = dataclasses.field(
         default_factory=lambda: GraspConfig(energy=EnergyConfig(table_margin_m=0.012))
     )
-    sim: SimConfig = dataclasses.field(default_factory=SimConfig)
+    sim: SimConfig = dataclasses.field(
+        default_factory=lambda: SimConfig(derive=DeriveConfig(method="contact"))
+    )
     arm: ArmConfig | None = None
 
     def __post_init__(self) -> None:

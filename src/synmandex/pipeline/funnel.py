@@ -276,29 +276,72 @@ def _ground(
     return T_g, q_g, contacts, time.perf_counter() - t0
 
 
-def _stable(
-    source: str,
-    obj: PreparedObject,
-    hands: Sequence[HandModel],
+def derived_hand_grasps(
+    problem: GraspProblem,
     T_world_object: np.ndarray,
     T_g: np.ndarray,
     q_g: np.ndarray,
+    contacts: dict[str, np.ndarray],
+    rows: np.ndarray,
+    cfg: GenerateConfig,
+) -> list[tuple[Any, ...]]:
+    """Pre-grasp and squeeze of candidates ``rows``: one ``HandGrasp`` per hand per row.
+
+    ``cfg.sim.derive.method`` ``"contact"`` moves each grounded contact along its normal
+    (:func:`~synmandex.sim.derive.derive_contact_grasps`); ``"palm"`` is the palm rule.
+    """
+    from synmandex.sim.derive import derive_contact_grasps
+    from synmandex.sim.record import HandGrasp, derive_hand_grasp
+
+    dc = cfg.sim.derive
+    out: list[list[Any]] = [[] for _ in rows]
+    for h, hand in enumerate(problem.hands):
+        T_w = np.einsum("ij,bjk->bik", T_world_object, T_g[rows, h])  # (k, 4, 4)
+        if dc.method == "palm":
+            for k, i in enumerate(rows):
+                out[k].append(derive_hand_grasp(hand, T_w[k], q_g[i, h], dc))
+            continue
+        R = problem.regions[h].link_index.shape[0]
+        on = contacts["contact_links"][rows, h, :R]  # (k, R)
+        link = np.where(on, problem.regions[h].link_index.cpu().numpy()[None], -1)  # (k, R)
+        R_wo, t_wo = T_world_object[:3, :3], T_world_object[:3, 3]
+        p_w = contacts["contact_points"][rows, h, :R] @ R_wo.T + t_wo  # (k, R, 3)
+        n_w = contacts["contact_normals"][rows, h, :R] @ R_wo.T
+        d = derive_contact_grasps(hand, T_w, q_g[rows, h], link, p_w, n_w, dc)
+        for k, i in enumerate(rows):
+            out[k].append(
+                HandGrasp(
+                    hand.name, d.T_world_wrist_pregrasp[k], T_w[k].copy(), T_w[k].copy(),
+                    d.q_pregrasp[k], q_g[i, h].copy(), d.q_squeeze[k],
+                )
+            )  # fmt: skip
+    return [tuple(o) for o in out]
+
+
+def _stable(
+    source: str,
+    obj: PreparedObject,
+    problem: GraspProblem,
+    T_world_object: np.ndarray,
+    T_g: np.ndarray,
+    q_g: np.ndarray,
+    contacts: dict[str, np.ndarray],
     c: _Candidates,
     cfg: GenerateConfig,
     workers: int,
 ) -> tuple[np.ndarray, float]:
-    """Six-direction floating-hand validation of the grounded candidates; (N, H, J) squeeze."""
+    """Six-direction floating-hand validation of the grounded candidates; (N, H, J) squeeze
+    joints (the grasp joints where a candidate did not get this far) and seconds."""
     from synmandex.sim.evaluate import validate_records
-    from synmandex.sim.record import GraspRecord, SimObject, derive_hand_grasp
+    from synmandex.sim.record import GraspRecord, SimObject
 
     t0 = time.perf_counter()
     q_sq = q_g.copy()
     live = np.flatnonzero(c.alive())
     records = []
-    for i in live:
-        hg = tuple(
-            derive_hand_grasp(hand, T_world_object @ T_g[i, h], q_g[i, h]) for h, hand in enumerate(hands)
-        )
+    for i, hg in zip(
+        live, derived_hand_grasps(problem, T_world_object, T_g, q_g, contacts, live, cfg), strict=True
+    ):
         for h, g in enumerate(hg):
             q_sq[i, h] = g.q_squeeze
         records.append(GraspRecord(source, T_world_object, hg, source=f"{source}#{i}"))
@@ -365,7 +408,12 @@ def _arm(
     gen: torch.Generator,
     workers: int,
 ) -> tuple[list[tuple[int, RolloutResult]], float, float]:
-    """IK and lift rollouts of the stable candidates; (candidate, result) of every simulated one."""
+    """IK and lift rollouts of the stable candidates; (candidate, result) of every simulated one.
+
+    The arms approach with the hands open and squeeze by ``RolloutConfig.squeeze_rad``: with
+    the table under the object, the contact-derived pre-grasp and squeeze of the floating
+    check admitted fewer lifts (docs/generate.md).
+    """
     from synmandex.arm.robot import build_arms
     from synmandex.arm.rollout import plan_rollouts
 
@@ -479,7 +527,7 @@ def generate_object(
         T_g, q_g, contacts, seconds["grasp"] = _ground(problem, c, cfg, progress)
         if progress:
             progress("stable", 0, 1)
-        q_sq, seconds["stable"] = _stable(source, obj, hands, T_wo, T_g, q_g, c, cfg, workers)
+        q_sq, seconds["stable"] = _stable(source, obj, problem, T_wo, T_g, q_g, contacts, c, cfg, workers)
         if progress:
             progress("arm", 0, 1)
         rolled, seconds["ik"], seconds["rollout"] = _arm(obj, hands, T_wo, T_g, q_g, c, cfg, gen, workers)

@@ -57,21 +57,39 @@ class SolverConfig(Config):
 class DeriveConfig(Config):
     """How pre-grasp and squeeze configurations are derived from an optimised grasp.
 
-    Pre-grasp: the wrist backed off by ``pregrasp_backoff_m`` against the palm normal and
+    ``method = "palm"`` (records without contacts, e.g. ``sim validate`` of optimiser runs):
+    pre-grasp with the wrist backed off by ``pregrasp_backoff_m`` against the palm normal and
     the joints moved ``pregrasp_open_fraction`` of the way from the grasp towards the hand's
-    open pose ``q_open``. Squeeze: the joint targets moved ``squeeze_rad`` past the grasp
+    open pose ``q_open``; squeeze with the joint targets moved ``squeeze_rad`` past the grasp
     along the hand's closing direction (scaled so its largest component is 1), clamped to
     the joint limits; the wrist stays at the grasp pose.
+
+    ``method = "contact"`` (``generate``, which knows each grasp's contacts;
+    :mod:`synmandex.sim.derive`): the pre-grasp joints move every contact
+    ``contact_clearance_m`` away from the object along its normal and the squeeze joints
+    press it ``contact_squeeze_m`` into the object (damped least squares on the contact
+    Jacobians, damping ``contact_damping`` m^2); the wrist backs off ``contact_backoff_m``
+    along the palm normal. A hand with no contact on a moving link uses the palm rule.
     """
 
     pregrasp_backoff_m: float = 0.03
     pregrasp_open_fraction: float = 1.0
     squeeze_rad: float = 0.2
+    method: Literal["palm", "contact"] = "palm"
+    contact_clearance_m: float = 0.015
+    contact_squeeze_m: float = 0.02
+    contact_backoff_m: float = 0.01
+    contact_damping: float = 1e-4
 
     def __post_init__(self) -> None:
         require_non_negative("pregrasp_backoff_m", self.pregrasp_backoff_m)
         require_in_range("pregrasp_open_fraction", self.pregrasp_open_fraction, 0.0, 1.0)
         require_non_negative("squeeze_rad", self.squeeze_rad)
+        if self.method not in ("palm", "contact"):
+            raise ConfigError(f"method must be one of ['palm', 'contact'], got method={self.method!r}")
+        for name in ("contact_clearance_m", "contact_squeeze_m", "contact_backoff_m"):
+            require_non_negative(name, getattr(self, name))
+        require_positive("contact_damping", self.contact_damping)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,0 +1,155 @@
+"""Pre-grasps and squeezes derived from a grasp's contacts (``DeriveConfig.method = "contact"``).
+
+The palm rule (:func:`~synmandex.sim.record.derive_hand_grasp`) opens every joint towards
+``q_open`` and backs the wrist off along the palm normal. A closing motion from there sweeps
+the fingers along arcs that meet the object early, one finger at a time, and shoves a free
+object before the others arrive (docs/sim.md, "Derived configurations"). The contact rule
+moves every *contact* instead:
+
+1. Each contact ``k`` (a point on link ``l_k``, the object's outward normal ``n_k``) is fixed
+   in its link frame at the grasp joints ``q``; ``J_k = d p_k / d q`` (3, J) by central
+   finite differences of the hand's forward kinematics (wrist frame).
+2. Pre-grasp joints: ``q_pre = q + dq`` with ``dq`` the damped least-squares solution of
+   ``J_k dq = clearance * n_k`` for all contacts at once (``(A^T A + lambda I) dq = A^T b``,
+   A (3K, J)), i.e. every contact backs away from the surface along its normal; closing from
+   ``q_pre`` to ``q`` moves each contact into place along its normal and all of them arrive
+   together.
+3. Squeeze joints: the same solve for ``-squeeze * n_k``: the position servos then press
+   each contact into the object along its normal.
+4. The wrist backs off ``contact_backoff_m`` along the palm normal (palm contacts have no
+   joints to move them).
+
+Contacts on the root link have zero rows in ``A``; a hand without any contact on a moving
+link falls back to the palm rule for its joints. Joint targets are clamped to the limits.
+Torch is used for the kinematics, so this module is imported by callers, never by a
+validation worker.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+import torch
+
+from synmandex.errors import ShapeError
+from synmandex.sim.config import DeriveConfig
+from synmandex.sim.record import palm_normal_wrist
+
+if TYPE_CHECKING:
+    from synmandex.hands import HandModel
+
+
+class ContactDerivation(NamedTuple):
+    """Derived configurations of B grasps of one hand (world frame)."""
+
+    T_world_wrist_pregrasp: np.ndarray  # (B, 4, 4)
+    q_pregrasp: np.ndarray  # (B, J)
+    q_squeeze: np.ndarray  # (B, J)
+
+
+def contact_jacobians(
+    hand: HandModel, q: torch.Tensor, link: torch.Tensor, p_wrist: torch.Tensor, eps: float = 1e-6
+) -> torch.Tensor:
+    """Jacobians ``d p_k / d q`` (B, K, 3, J) of contact points fixed to their links.
+
+    Args:
+        hand: the hand.
+        q: (B, J) joints (float64).
+        link: (B, K) long link index of each contact (any valid index for padded rows).
+        p_wrist: (B, K, 3) the contact points at ``q``, wrist frame.
+        eps: finite-difference step (radians or metres).
+    """
+    B, J = q.shape
+    K = link.shape[1]
+    T = hand.forward_kinematics(q, None, limits="ignore").T_world_link  # (B, L, 4, 4) wrist frame
+    rows = torch.arange(B)[:, None].expand(B, K)
+    T_k = T[rows, link]  # (B, K, 4, 4)
+    R_k, t_k = T_k[..., :3, :3], T_k[..., :3, 3]
+    p_link = torch.einsum("bkji,bkj->bki", R_k, p_wrist - t_k)  # (B, K, 3) = R^T (p - t)
+    steps = torch.eye(J, dtype=q.dtype) * eps  # (J, J)
+    qq = torch.cat([q[:, None] + steps, q[:, None] - steps], dim=1).reshape(B * 2 * J, J)  # (2BJ, J)
+    T2 = hand.forward_kinematics(qq, None, limits="ignore").T_world_link.reshape(B, 2 * J, -1, 4, 4)
+    rows2 = torch.arange(B)[:, None, None].expand(B, 2 * J, K)
+    cols2 = torch.arange(2 * J)[None, :, None].expand(B, 2 * J, K)
+    T2_k = T2[rows2, cols2, link[:, None].expand(B, 2 * J, K)]  # (B, 2J, K, 4, 4)
+    p2 = torch.einsum("bckij,bkj->bcki", T2_k[..., :3, :3], p_link) + T2_k[..., :3, 3]  # (B, 2J, K, 3)
+    d = (p2[:, :J] - p2[:, J:]) / (2 * eps)  # (B, J, K, 3)
+    return d.permute(0, 2, 3, 1).contiguous()  # (B, K, 3, J)
+
+
+def derive_contact_grasps(
+    hand: HandModel,
+    T_world_wrist: np.ndarray,
+    q_grasp: np.ndarray,
+    contact_link: np.ndarray,
+    p_world: np.ndarray,
+    n_world: np.ndarray,
+    config: DeriveConfig | None = None,
+) -> ContactDerivation:
+    """Pre-grasp wrist and joints and squeeze joints of B grasps of one hand (module docstring).
+
+    Args:
+        hand: the hand.
+        T_world_wrist: (B, 4, 4) grasp wrist poses.
+        q_grasp: (B, J) grasp joints.
+        contact_link: (B, K) link index of each contact, -1 for padding (no contact).
+        p_world: (B, K, 3) contact points on the object's surface, world frame.
+        n_world: (B, K, 3) the object's outward unit normals there, world frame.
+        config: ``contact_clearance_m``, ``contact_squeeze_m``, ``contact_backoff_m``,
+            ``contact_damping`` (and ``pregrasp_open_fraction``, ``squeeze_rad`` for the
+            palm-rule fallback).
+
+    Raises:
+        ShapeError: the arrays do not agree in B, K or J.
+    """
+    cfg = config or DeriveConfig(method="contact")
+    T = np.asarray(T_world_wrist, dtype=np.float64)
+    q = np.asarray(q_grasp, dtype=np.float64)
+    link = np.asarray(contact_link, dtype=np.int64)
+    p = np.asarray(p_world, dtype=np.float64)
+    n = np.asarray(n_world, dtype=np.float64)
+    B, J = q.shape[0], hand.num_joints
+    if T.shape != (B, 4, 4) or q.shape != (B, J):
+        raise ShapeError(f"need T_world_wrist (B, 4, 4) and q_grasp (B, {J}), got {T.shape} and {q.shape}")
+    K = link.shape[1] if link.ndim == 2 else -1
+    if link.shape != (B, K) or p.shape != (B, K, 3) or n.shape != (B, K, 3):
+        raise ShapeError(
+            f"need contact_link (B, K), p_world and n_world (B, K, 3) with B = {B}, "
+            f"got {link.shape}, {p.shape}, {n.shape}"
+        )
+    lo, hi = hand.lower.double().numpy(), hand.upper.double().numpy()
+    palm = palm_normal_wrist(hand)  # (3,) wrist frame
+    T_pre = T.copy()
+    T_pre[:, :3, 3] -= cfg.contact_backoff_m * (T[:, :3, :3] @ palm)  # (B, 3)
+    # Palm-rule joints, for hands without a contact on a moving link.
+    from synmandex.sim.record import squeeze_direction
+
+    q_pre = np.clip(q + cfg.pregrasp_open_fraction * (hand.q_open.double().numpy() - q), lo, hi)
+    q_sq = np.clip(q + cfg.squeeze_rad * squeeze_direction(hand), lo, hi)
+    if B == 0 or K == 0:
+        return ContactDerivation(T_pre, q_pre, q_sq)
+    R_T = np.swapaxes(T[:, :3, :3], 1, 2)  # (B, 3, 3) world -> wrist rotation
+    p_w = np.einsum("bij,bkj->bki", R_T, p - T[:, None, :3, 3])  # (B, K, 3) wrist frame
+    n_w = np.einsum("bij,bkj->bki", R_T, n)
+    valid = link >= 0
+    jac = contact_jacobians(
+        hand, torch.as_tensor(q), torch.as_tensor(np.where(valid, link, 0)), torch.as_tensor(p_w)
+    ).numpy()  # (B, K, 3, J)
+    jac = jac * valid[..., None, None]
+    A = jac.reshape(B, 3 * K, J)  # (B, 3K, J)
+    AtA = np.einsum("bri,brj->bij", A, A) + cfg.contact_damping * np.eye(J)  # (B, J, J)
+    moving = np.abs(A).sum(axis=(1, 2)) > 0  # (B,) some contact moves with the joints
+
+    def solve(b: np.ndarray) -> np.ndarray:  # b (B, K, 3) contact displacements -> (B, J)
+        rhs = np.einsum("bri,br->bi", A, (b * valid[..., None]).reshape(B, 3 * K))
+        return np.linalg.solve(AtA, rhs[..., None])[..., 0]
+
+    q_pre_c = np.clip(q + solve(cfg.contact_clearance_m * n_w), lo, hi)
+    q_sq_c = np.clip(q + solve(-cfg.contact_squeeze_m * n_w), lo, hi)
+    q_pre = np.where(moving[:, None], q_pre_c, q_pre)
+    q_sq = np.where(moving[:, None], q_sq_c, q_sq)
+    return ContactDerivation(T_pre, q_pre, q_sq)
+
+
+__all__ = ["ContactDerivation", "contact_jacobians", "derive_contact_grasps"]

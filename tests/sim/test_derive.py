@@ -1,0 +1,120 @@
+"""Contact-derived pre-grasps and squeezes (``synmandex.sim.derive``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from synmandex.errors import ConfigError, ShapeError
+from synmandex.hands import HandModel
+from synmandex.sim.config import DeriveConfig
+from synmandex.sim.derive import contact_jacobians, derive_contact_grasps
+from synmandex.sim.record import derive_hand_grasp
+
+CONTACT = DeriveConfig(method="contact")
+
+
+def _tip_point(hand: HandModel, q: np.ndarray, link: int, offset: np.ndarray) -> np.ndarray:
+    """(B, 3) a point fixed in ``link`` at ``offset`` (link frame), wrist frame."""
+    T = hand.forward_kinematics(torch.as_tensor(q), None, limits="ignore").T_world_link[:, link].numpy()
+    return np.asarray(np.einsum("bij,j->bi", T[:, :3, :3], offset) + T[:, :3, 3])
+
+
+def _grasp(hand: HandModel, B: int, seed: int = 0) -> np.ndarray:
+    gen = torch.Generator().manual_seed(seed)
+    mid = 0.5 * (hand.lower + hand.upper).double()
+    span = (hand.upper - hand.lower).double()
+    return (
+        mid + 0.3 * span * (torch.rand(B, hand.num_joints, generator=gen, dtype=torch.float64) - 0.5)
+    ).numpy()
+
+
+def test_jacobians_match_autograd(hand: HandModel) -> None:
+    """Finite differences against torch.autograd through the hand's forward kinematics."""
+    q = _grasp(hand, 3)
+    links = [hand.link_index(n) for n in hand.link_names[-3:]]
+    offset = torch.tensor([0.004, -0.002, 0.01], dtype=torch.float64)
+    link = torch.tensor([links] * 3)
+    p = torch.as_tensor(np.stack([_tip_point(hand, q, li, offset.numpy()) for li in links], axis=1))
+    J = contact_jacobians(hand, torch.as_tensor(q), link, p)  # (B, K, 3, J)
+    for b in range(3):
+        for k, li in enumerate(links):
+
+            def point(qb: torch.Tensor, li: int = li) -> torch.Tensor:
+                T = hand.forward_kinematics(qb[None], None, limits="ignore").T_world_link[0, li]
+                return T[:3, :3] @ offset + T[:3, 3]
+
+            ref = torch.autograd.functional.jacobian(point, torch.as_tensor(q[b]))
+            assert torch.allclose(J[b, k], ref, atol=1e-7), (b, k)
+
+
+def test_pregrasp_moves_contacts_out_along_normals_and_squeeze_in(hand: HandModel) -> None:
+    """A contact on a fingertip with a normal its finger can follow: with little damping the
+    pre-grasp moves the point about ``contact_clearance_m`` out along it and the squeeze about
+    ``contact_squeeze_m`` in; the default damping moves it less, never the wrong way; the
+    wrist backs off along the palm normal only."""
+    B = 4
+    q = _grasp(hand, B, seed=1)
+    tip = hand.fingertip_index[1]
+    offset = np.array([0.0, 0.005, 0.0])
+    p_w = _tip_point(hand, q, tip, offset)  # (B, 3) wrist frame
+    J = contact_jacobians(
+        hand, torch.as_tensor(q), torch.full((B, 1), tip), torch.as_tensor(p_w[:, None])
+    ).numpy()[:, 0]  # (B, 3, J)
+    col = np.linalg.norm(J, axis=1).argmax(-1)  # (B,) the joint that moves the tip most
+    n = J[np.arange(B), :, col]  # (B, 3) the direction that joint moves it
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    T = np.tile(np.eye(4), (B, 1, 1))
+    T[:, :3, 3] = [0.1, -0.2, 0.8]
+    link, p_c, n_c = np.full((B, 1), tip), p_w[:, None] + T[:, None, :3, 3], n[:, None]
+    sharp = DeriveConfig(method="contact", contact_damping=1e-9)
+    along = {}
+    for name, cfg in (("sharp", sharp), ("default", CONTACT)):
+        d = derive_contact_grasps(hand, T, q, link, p_c, n_c, cfg)
+        moved_pre = _tip_point(hand, d.q_pregrasp, tip, offset) - p_w
+        moved_sq = _tip_point(hand, d.q_squeeze, tip, offset) - p_w
+        along[name] = (np.einsum("bi,bi->b", moved_pre, n), np.einsum("bi,bi->b", moved_sq, n))
+    assert np.allclose(along["sharp"][0], CONTACT.contact_clearance_m, rtol=0.2)
+    assert np.allclose(along["sharp"][1], -CONTACT.contact_squeeze_m, rtol=0.2)
+    assert (along["default"][0] > 0).all()
+    assert (along["default"][0] <= along["sharp"][0] + 1e-4).all()
+    assert (along["default"][1] < 0).all()
+    assert (along["default"][1] >= along["sharp"][1] - 1e-4).all()
+    palm = np.array([0.0, 1.0, 0.0])  # XHand right: +y of the palm frame
+    assert np.allclose(d.T_world_wrist_pregrasp[:, :3, 3], T[:, :3, 3] - CONTACT.contact_backoff_m * palm)
+    assert np.allclose(d.T_world_wrist_pregrasp[:, :3, :3], T[:, :3, :3])
+    lo, hi = hand.lower.double().numpy(), hand.upper.double().numpy()
+    assert ((d.q_pregrasp >= lo) & (d.q_pregrasp <= hi)).all()
+
+
+def test_no_moving_contact_falls_back_to_the_palm_rule(hand: HandModel) -> None:
+    """Padding only, or contacts on the palm (root link): the joints follow the palm rule."""
+    B = 2
+    q = _grasp(hand, B, seed=2)
+    T = np.tile(np.eye(4), (B, 1, 1))
+    pad = np.full((B, 2), -1)
+    pts = np.zeros((B, 2, 3))
+    normals = np.tile([0.0, 1.0, 0.0], (B, 2, 1))
+    palm_link = np.zeros((B, 2), dtype=np.int64)
+    for link in (pad, palm_link):
+        d = derive_contact_grasps(hand, T, q, link, pts, normals, CONTACT)
+        for b in range(B):
+            ref = derive_hand_grasp(hand, T[b], q[b], CONTACT)
+            assert np.allclose(d.q_pregrasp[b], ref.q_pregrasp)
+            assert np.allclose(d.q_squeeze[b], ref.q_squeeze)
+
+
+def test_bad_shapes_and_settings(hand: HandModel) -> None:
+    q = _grasp(hand, 2)
+    T = np.tile(np.eye(4), (2, 1, 1))
+    with pytest.raises(ShapeError, match="contact_link"):
+        derive_contact_grasps(hand, T, q, np.zeros((2, 3), int), np.zeros((2, 2, 3)), np.zeros((2, 2, 3)))
+    with pytest.raises(ShapeError, match="q_grasp"):
+        derive_contact_grasps(
+            hand, T, q[:, :3], np.zeros((2, 1), int), np.zeros((2, 1, 3)), np.zeros((2, 1, 3))
+        )
+    with pytest.raises(ConfigError, match="method"):
+        DeriveConfig(method="fingers")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="contact_damping"):
+        DeriveConfig(contact_damping=0.0)
