@@ -7,7 +7,7 @@ import hashlib
 from typing import Literal
 
 from synmandex.arm.config import ArmConfig, default_layout
-from synmandex.config import Config
+from synmandex.config import Config, require_in_range
 from synmandex.errors import ConfigError
 from synmandex.grasp.config import EnergyConfig, GraspConfig
 from synmandex.retarget.solve import RetargetConfig
@@ -24,15 +24,24 @@ class ProposalConfig(Config):
     ``checkpoint`` ``None`` is the shipped prior; ``ddim_steps`` and ``project_steps`` are
     those of ``synmandex prior sample``. A single-hand mode keeps the rows of its side and
     draws again (at most ``max_draws`` times) until it has ``seeds`` of them.
+
+    Scene-aware selection: the prior draws ``oversample`` times ``seeds`` proposals and the
+    ``seeds`` best for the resting object and the arms are kept
+    (:func:`~synmandex.pipeline.scene.scene_scores`): every keypoint ``table_margin_m``
+    above the table, the forearm not pointing into it, the arms able to reach the wrists at
+    the best object heading. ``oversample = 1`` keeps the prior's first ``seeds`` as drawn.
     """
 
     checkpoint: str | None = None
     ddim_steps: int = 20
     project_steps: int = 40
     max_draws: int = 4
+    oversample: int = 4
+    table_margin_m: float = 0.015
 
     def __post_init__(self) -> None:
-        for name in ("ddim_steps", "max_draws"):
+        require_in_range("table_margin_m", self.table_margin_m, 0.0, 0.2)
+        for name in ("ddim_steps", "max_draws", "oversample"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
                 raise ConfigError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
         if not (isinstance(self.project_steps, int) and self.project_steps >= 0):

@@ -36,6 +36,7 @@ import numpy as np
 import torch
 
 from synmandex.dataset.schema import PHASES, ObjectEntry, check_entry, yaw_about_object
+from synmandex.pipeline import scene
 from synmandex.pipeline.config import GenerateConfig, object_seed
 
 if TYPE_CHECKING:
@@ -44,6 +45,7 @@ if TYPE_CHECKING:
     from synmandex.grasp.state import GraspState
     from synmandex.hands.model import HandModel
     from synmandex.human.prior.model import PriorModel
+    from synmandex.human.synthesis import HumanGraspSet
     from synmandex.objects import PreparedObject
     from synmandex.retarget.geort import GeoRTMap
 
@@ -118,69 +120,125 @@ class _Candidates:
 
 
 def _human_proposals(
-    obj: PreparedObject, cfg: GenerateConfig, hands: Sequence[HandModel], gen: torch.Generator
+    obj: PreparedObject,
+    cfg: GenerateConfig,
+    hands: Sequence[HandModel],
+    gen: torch.Generator,
+    T_world_object: np.ndarray,
 ) -> tuple[_Candidates, dict[str, float]]:
-    """Sample the prior, retarget, and keep ``cfg.seeds`` rows (or pairs) of the run's hands."""
+    """Sample the prior, keep ``cfg.seeds`` rows (or pairs) of the run's hands, retarget them.
+
+    With ``proposals.oversample`` M > 1 the prior draws M times as many and the ``seeds``
+    best in the scene are kept (:func:`~synmandex.pipeline.scene.scene_scores`); the score
+    is the metric ``scene_score``. A kept proposal with a keypoint below the table margin
+    (too few others) fails ``retarget``.
+    """
     from synmandex.human.prior.pregrasp import ProjectConfig, sample_pregrasps
     from synmandex.retarget.pregrasps import retarget_grasp_set, seed_rows
 
     N, H = cfg.seeds, len(hands)
     names = tuple(h.name for h in hands)
+    sides = tuple(h.side for h in hands)
     maps = _geort(names)
     model = _prior(cfg.proposals.checkpoint)
     pc = cfg.proposals
+    M = N * pc.oversample
+    draws: list[tuple[HumanGraspSet, np.ndarray]] = []  # (sample, its rows (k, H))
+    seconds = {"prior": 0.0, "retarget": 0.0, "scene": 0.0}
+    for _ in range(pc.max_draws):
+        t0 = time.perf_counter()
+        sample = sample_pregrasps(
+            model, obj, M, gen, bimanual=H == 2, num_steps=pc.ddim_steps,
+            project=ProjectConfig(steps=pc.project_steps),
+        )  # fmt: skip
+        seconds["prior"] += time.perf_counter() - t0
+        draws.append((sample.grasps, scene.human_seed_rows(sample.grasps, sides)))
+        if sum(len(r) for _, r in draws) >= M:
+            break
+    t0 = time.perf_counter()
+    score, why = _scene_scores(draws, cfg, hands, T_world_object)  # (B,), B rows
+    keep = np.arange(min(N, len(score)))
+    if pc.oversample > 1:
+        keep = scene.select_proposals(score, N, gen)
+    seconds["scene"] = time.perf_counter() - t0
     T_rows: list[np.ndarray] = []
     q_rows: list[np.ndarray] = []
     self_d: list[np.ndarray] = []
     tip_err: list[np.ndarray] = []
-    seconds = {"prior": 0.0, "retarget": 0.0}
-    for _ in range(pc.max_draws):
-        t0 = time.perf_counter()
-        sample = sample_pregrasps(
-            model, obj, N, gen, bimanual=H == 2, num_steps=pc.ddim_steps,
-            project=ProjectConfig(steps=pc.project_steps),
-        )  # fmt: skip
-        t1 = time.perf_counter()
-        sides = {h.side for h in hands}
-        if not any(s in sides for s in sample.grasps.side):
-            seconds["prior"] += t1 - t0
+    start = 0
+    for grasps, rows in draws:
+        mine = keep[(keep >= start) & (keep < start + len(rows))] - start
+        start += len(rows)
+        if mine.size == 0:
             continue
-        pre = retarget_grasp_set(
-            sample.grasps,
-            {h.side: (h, m) for h, m in zip(hands, maps, strict=True)},
-            cfg.retarget,
-        )
-        rows = seed_rows(pre, names)  # (k, H)
-        T_rows.append(pre.T_object_wrist[rows])
-        q_rows.append(pre.q[rows])
-        self_d.append(pre.self_distance_open_m[rows].min(axis=1))
-        tip_err.append(pre.fingertip_err_m[rows].mean(axis=1))
-        seconds["prior"] += t1 - t0
+        t1 = time.perf_counter()
+        # M = 1 retargets every row of the draw as before (the solver's batch decides when
+        # it stops); M > 1 only the kept ones
+        sel = np.arange(len(rows)) if pc.oversample == 1 else mine
+        taken = scene.take_rows(grasps, np.unique(rows[sel].ravel()))
+        by_side: dict[str, tuple[HandModel, GeoRTMap]] = {
+            h.side: (h, m) for h, m in zip(hands, maps, strict=True)
+        }
+        pre = retarget_grasp_set(taken, by_side, cfg.retarget)
+        r = seed_rows(pre, names)[np.searchsorted(sel, mine)]  # (k, H)
+        T_rows.append(pre.T_object_wrist[r])
+        q_rows.append(pre.q[r])
+        self_d.append(pre.self_distance_open_m[r].min(axis=1))
+        tip_err.append(pre.fingertip_err_m[r].mean(axis=1))
         seconds["retarget"] += time.perf_counter() - t1
-        if sum(len(t) for t in T_rows) >= N:
-            break
-    got = sum(len(t) for t in T_rows)
+    got = keep.size
     T_pre = np.tile(np.eye(4), (N, H, 1, 1))
     q_pre = np.tile(np.stack([h.q_open.double().numpy() for h in hands]), (N, 1, 1))
     sd, te = np.full(N, np.nan), np.full(N, np.nan)
     if got:
-        k = min(got, N)
-        T_pre[:k] = np.concatenate(T_rows)[:k]
-        q_pre[:k] = np.concatenate(q_rows)[:k]
-        sd[:k] = np.concatenate(self_d)[:k]
-        te[:k] = np.concatenate(tip_err)[:k]
+        T_pre[:got] = np.concatenate(T_rows)
+        q_pre[:got] = np.concatenate(q_rows)
+        sd[:got] = np.concatenate(self_d)
+        te[:got] = np.concatenate(tip_err)
     c = _Candidates(T_pre, q_pre, [""] * N, [""] * N, {})
     c.metric("retarget_fingertip_err_mm")[:] = te * 1000.0
     c.metric("retarget_self_distance_mm")[:] = sd * 1000.0
+    c.metric("scene_score")[:got] = score[keep]
     what = "pairs" if H == 2 else f"{hands[0].side}-hand grasps"
     for i in range(N):
         if i >= got:
-            c.fail(i, "retarget", f"the prior drew {got} {what} in {pc.max_draws} draws of {N}")
+            c.fail(i, "retarget", f"the prior drew {got} {what} in {pc.max_draws} draws of {M}")
+        elif pc.oversample > 1 and why[keep[i]]:
+            c.fail(i, "retarget", why[keep[i]])
         elif not (np.isfinite(T_pre[i]).all() and np.isfinite(q_pre[i]).all()):
             c.fail(i, "retarget", "the retargeted pre-grasp is not finite")
         elif sd[i] < 0:
             c.fail(i, "retarget", f"the open pre-grasp collides with itself ({sd[i] * 1000:.1f} mm)")
     return c, seconds
+
+
+def _scene_scores(
+    draws: Sequence[tuple[HumanGraspSet, np.ndarray]],
+    cfg: GenerateConfig,
+    hands: Sequence[HandModel],
+    T_world_object: np.ndarray,
+) -> tuple[np.ndarray, list[str]]:
+    """:func:`~synmandex.pipeline.scene.scene_scores` of every drawn row (B,), and why a row is rejected."""
+    from synmandex.arm.robot import build_arms
+
+    rows = [(g, r) for g, r in draws if len(r)]
+    if not rows:
+        return np.zeros(0), []
+    kp = np.concatenate([g.keypoints_pre[r] for g, r in rows])  # (B, H, 21, 3)
+    T_ow = np.stack(
+        [scene.robot_wrist_from_keypoints(kp[:, k], hand) for k, hand in enumerate(hands)], axis=1
+    )  # (B, H, 4, 4)
+    lay = cfg.arm_config.layout
+    arms = build_arms(lay)
+    order = [[h.name for h in hands].index(a.hand.name) for a in arms]
+    margin = cfg.proposals.table_margin_m
+    table_h, n_yaws = lay.table_height, cfg.placement_yaws
+    s = scene.scene_scores(kp, T_ow, T_world_object, table_h, arms, order, n_yaws, margin)
+    why = [
+        f"scene: a keypoint {h * 1000:.0f} mm above the table (need {margin * 1000:.0f} mm)" if rej else ""
+        for rej, h in zip(s.rejected, s.min_height_m, strict=True)
+    ]
+    return s.score, why
 
 
 def _random_proposals(problem: GraspProblem, N: int, gen: torch.Generator) -> _Candidates:
@@ -381,19 +439,8 @@ def placement_yaws(
         arms: the layout's :class:`~synmandex.arm.robot.ArmHand` list; ``order[k]`` is the
             hand index of arm k in ``T_object_wrist (N, H, 4, 4)``.
     """
-    N = T_object_wrist.shape[0]
     yaws = 2 * np.pi * np.arange(n_yaws) / n_yaws
-    T_wo = yaw_about_object(T_world_object, yaws)  # (K, 4, 4)
-    score = np.zeros((N, n_yaws))
-    for a, h in zip(arms, order, strict=True):
-        W = np.einsum("kij,njl->nkil", T_wo, T_object_wrist[:, h]).reshape(-1, 4, 4)  # (N*K, 4, 4)
-        ik = a.analytic_ik(torch.as_tensor(W))
-        inside = ((ik.q >= a.lower) & (ik.q <= a.upper)).all(-1) & ik.valid  # (N*K, 8)
-        shoulder = a.T_world_base[:3, 3] + np.array([0.0, 0.0, a.spec.d[0]])
-        to_sh = shoulder - W[:, :3, 3]
-        to_sh /= np.linalg.norm(to_sh, axis=-1, keepdims=True)
-        cos = np.einsum("bi,bi->b", W[:, :3, 2], to_sh)
-        score += (10.0 * inside.any(-1).numpy() + cos).reshape(N, n_yaws)
+    score = scene.heading_scores(arms, order, T_world_object, T_object_wrist, yaws)  # (N, K)
     return np.asarray(yaws[np.argmax(score, axis=1)], dtype=np.float64)
 
 
@@ -522,7 +569,7 @@ def generate_object(
             c = _random_proposals(problem, cfg.seeds, gen)
             seconds["proposals"] = time.perf_counter() - t0
         else:
-            c, s = _human_proposals(obj, cfg, hands, gen)
+            c, s = _human_proposals(obj, cfg, hands, gen, T_wo)
             seconds |= s
         T_g, q_g, contacts, seconds["grasp"] = _ground(problem, c, cfg, progress)
         if progress:
