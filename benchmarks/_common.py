@@ -56,3 +56,14 @@ def best_of(
 def emit(name: str, results: dict[str, Any]) -> None:
     """Print one JSON object: benchmark name, machine and results."""
     print(json.dumps({"benchmark": name, "machine": machine(), "results": results}, indent=2))
+
+
+def first_instances(classes: int) -> list[str]:
+    """The first instance of each class of the paper's 312-object manifest, sorted by class,
+    the first ``classes`` of them (``alarm_clock/...``, ``apple/...``, ...)."""
+    from synmandex.objects.manifest import build_manifest
+
+    first: dict[str, str] = {}
+    for e in build_manifest().entries:
+        first.setdefault(e.class_name, e.name)
+    return [first[c] for c in sorted(first)][:classes]

@@ -4,8 +4,10 @@ One instance of each class of the paper's manifest (``build_manifest()``, the fi
 per class: 25 objects), the same budget (seeds, iterations, mode) for ``--prior human``,
 ``random`` and ``retarget-only``. Per prior: the funnel and, over the candidates that reached
 grounding, FC %, contact %, penetration; IK % and lift % over all proposals and over the
-stage before; wall seconds. Runs resume (``--out`` keeps them), so an interrupted benchmark
-continues where it stopped.
+stage before; the paper's rates (``paper_rates``, percent: FC among optimised, IK and lift
+among grounded, ..., :class:`~synmandex.dataset.rates.FunnelRates`); admitted per object;
+wall seconds, and object seconds per admitted demonstration. Runs resume (``--out`` keeps
+them), so an interrupted benchmark continues where it stopped.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_generate.py --seeds 24 --out bench_out/generate
 """
@@ -21,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from _common import machine
+from _common import first_instances, machine
 
 
 def rows(run: Path) -> dict[str, Any]:
@@ -40,7 +42,15 @@ def rows(run: Path) -> dict[str, Any]:
     def pct(a: float, b: float) -> float | None:
         return round(100.0 * a / b, 2) if b else None
 
+    from synmandex.dataset.rates import FunnelRates
+
+    rates = FunnelRates.total(ds.rates(n) for n in ds.objects)
+    seconds = sum(float(e.provenance["seconds"]["total"]) for e in entries)
+    per_object = {e.name: int((e.first_failed == "").sum()) for e in entries}
     return {
+        "paper_rates": {k: None if v is None else round(100.0 * v, 2) for k, v in rates.rates().items()},
+        "object_seconds_per_admitted": round(seconds / f["lift_admitted"], 2) if f["lift_admitted"] else None,
+        "admitted_per_object": per_object,
         "objects": len(entries),
         "object_seconds_sum": round(sum(float(e.provenance["seconds"]["total"]) for e in entries), 1),
         "funnel": f,
@@ -68,14 +78,10 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("bench_out/generate"))
     args = ap.parse_args()
 
-    from synmandex.objects.manifest import build_manifest
     from synmandex.pipeline.config import GenerateConfig
     from synmandex.pipeline.run import generate
 
-    first: dict[str, str] = {}
-    for e in build_manifest().entries:
-        first.setdefault(e.class_name, e.name)
-    objects = [first[c] for c in sorted(first)][: args.classes]
+    objects = first_instances(args.classes)
     out: dict[str, Any] = {"machine": machine(), "objects": objects, "seeds": args.seeds, "mode": args.mode}
     for prior in args.priors.split(","):
         cfg = GenerateConfig(mode=args.mode, prior=prior, seeds=args.seeds)  # type: ignore[arg-type]

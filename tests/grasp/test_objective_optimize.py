@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from synmandex.errors import ConfigError
 from synmandex.geometry import make_transform
 from synmandex.grasp.config import GraspConfig, OptimizerConfig
 from synmandex.grasp.evaluate import evaluate_grasps
@@ -189,3 +190,19 @@ def test_optimisation_finds_valid_grasps(apple, xhand) -> None:  # type: ignore[
     ev = evaluate_grasps(p, res.state)
     assert ev.valid.sum() >= 2
     assert ev.gate_pen.all() or ev.gate_pen.mean() >= 0.75
+
+
+def test_fc_margin_gate(apple, xhand) -> None:  # type: ignore[no-untyped-def]
+    """``min_q_fc`` raises the FC gate's bar; ``fc`` still reports force closure (g1 > 0)."""
+    p = build_grasp_problem([xhand], apple, FAST)
+    res = optimize(p, random_init(p, 6, torch.Generator().manual_seed(4)))
+    ev = evaluate_grasps(p, res.state)
+    bar = float(np.median(ev.g1))
+    strict = dataclasses.replace(FAST, gates=dataclasses.replace(FAST.gates, min_q_fc=bar))
+    ev2 = evaluate_grasps(build_grasp_problem([xhand], apple, strict), res.state)
+    np.testing.assert_array_equal(ev2.g1, ev.g1)
+    np.testing.assert_array_equal(ev2.fc, ev.g1 > 0)
+    np.testing.assert_array_equal(ev2.gate_fc, ev.g1 > bar)
+    assert ev2.valid.sum() <= ev.valid.sum()
+    with pytest.raises(ConfigError, match="min_q_fc"):
+        dataclasses.replace(FAST.gates, min_q_fc=-0.1)

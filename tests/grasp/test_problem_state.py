@@ -10,7 +10,7 @@ import torch
 from synmandex.errors import ConfigError, ShapeError
 from synmandex.grasp.config import GraspConfig
 from synmandex.grasp.problem import TablePlane, build_grasp_problem
-from synmandex.grasp.state import random_init, state_from_poses
+from synmandex.grasp.state import GraspState, approach_until_near, random_init, state_from_poses
 
 D = torch.float64
 CFG = GraspConfig(dtype="float64")
@@ -215,6 +215,43 @@ def test_state_from_poses(apple, xhand) -> None:  # type: ignore[no-untyped-def]
         state_from_poses(p, [T[:, :3]], [s.hands[0].q])
     with pytest.raises(ShapeError, match="one wrist pose"):
         state_from_poses(p, [T, T], [s.hands[0].q])
+
+
+def _min_clearance(p, s) -> torch.Tensor:  # type: ignore[no-untyped-def]
+    """(B,) the smallest SDF of each seed's hand surface points."""
+    hand, hs = p.opt_hands[0], s.hands[0]
+    fk = hand.forward_kinematics(hs.q, hs.T_object_wrist, limits="clamp")
+    return p.sdf.query(hand.surface_points(fk).points).sdf.amin(-1)
+
+
+def test_approach_until_near(apple, xhand) -> None:  # type: ignore[no-untyped-def]
+    """Seeds backed off along their palm normal come back to ``gap_m`` (within one step);
+    a seed facing away, or already closer, stays; rotations and joints never change."""
+    p = build_grasp_problem([xhand], apple, CFG)
+    s = random_init(p, 6, torch.Generator().manual_seed(0))
+    h = s.hands[0]
+    n = h.T_object_wrist[:, :3, :3] @ torch.tensor([0.0, 1.0, 0.0], dtype=h.q.dtype)  # palm normal
+    back = dataclasses.replace(h, t_object_wrist=h.t_object_wrist - 0.06 * n)
+    start = GraspState((back,))
+    gap, travel, steps = 0.01, 0.12, 61
+    out = approach_until_near(p, start, gap, travel, steps)
+    d0, d1 = _min_clearance(p, start), _min_clearance(p, out)
+    moved = (out.hands[0].t_object_wrist - back.t_object_wrist).norm(dim=-1)
+    far = d0 > gap + travel / (steps - 1)
+    assert far.any()
+    assert (d1[far] >= gap - 1e-6).all()
+    assert (d1[far] < d0[far]).all()  # nearer, never further
+    # most stop at the gap within a step (a line that passes beside the object stops nearest it)
+    assert (d1[far] <= gap + 2 * travel / (steps - 1)).double().mean() >= 0.5
+    assert (moved[far] > 0.01).all()
+    torch.testing.assert_close(out.hands[0].rot6d_object_wrist, back.rot6d_object_wrist)
+    torch.testing.assert_close(out.hands[0].q, back.q)
+    away = GraspState((dataclasses.replace(h, t_object_wrist=h.t_object_wrist - 0.3 * n,
+                                           rot6d_object_wrist=-h.rot6d_object_wrist),))  # fmt: skip
+    still = approach_until_near(p, away, gap, travel, steps)
+    torch.testing.assert_close(still.hands[0].t_object_wrist, away.hands[0].t_object_wrist)
+    close = approach_until_near(p, out, 0.5, travel, steps)  # already closer than 50 cm: stays
+    torch.testing.assert_close(close.hands[0].t_object_wrist, out.hands[0].t_object_wrist)
 
 
 def test_config_validation() -> None:

@@ -162,6 +162,8 @@ def test_config_validates_oversample_and_margin() -> None:
         {"oversample": 1.5},
         {"table_margin_m": -0.01},
         {"table_margin_m": float("nan")},
+        {"approach_gap_m": -0.01},
+        {"approach_max_m": -1.0},
     ):
         with pytest.raises(ConfigError):
             ProposalConfig(**bad)  # type: ignore[arg-type]

@@ -152,9 +152,11 @@ class GateConfig(Config):
     """Admission gates of a grasp (issue [grasp] item 4).
 
     Contact: at least ``min_contact_links`` distinct links have a contact candidate within
-    ``contact_tol_m`` of the surface (default 2 mm, never above 5 mm). FC: ``Q_FC > 0`` with
-    friction ``mu`` and ``num_edges`` cone edges. Penetration: the deepest of hand-into-object,
-    object-into-hand, self and hand-hand penetration is at most ``max_penetration_mm``.
+    ``contact_tol_m`` of the surface (default 2 mm, never above 5 mm). FC: ``Q_FC >
+    min_q_fc`` with friction ``mu`` and ``num_edges`` cone edges (``min_q_fc`` 0: any force
+    closure; a positive margin asks for grasps that survive the simulator, docs/grasp.md
+    "Gate calibration"). Penetration: the deepest of hand-into-object, object-into-hand, self
+    and hand-hand penetration is at most ``max_penetration_mm``.
     """
 
     contact_tol_m: float = 0.002
@@ -162,6 +164,7 @@ class GateConfig(Config):
     mu: float = DEFAULT_MU
     num_edges: int = DEFAULT_NUM_EDGES
     max_penetration_mm: float = 1.0
+    min_q_fc: float = 0.0
 
     def __post_init__(self) -> None:
         require_in_range("contact_tol_m", self.contact_tol_m, 0.0, 0.005)
@@ -171,6 +174,7 @@ class GateConfig(Config):
         if self.num_edges < 3:
             raise ConfigError(f"num_edges must be >= 3, got {self.num_edges}")
         require_non_negative("max_penetration_mm", self.max_penetration_mm)
+        require_non_negative("min_q_fc", self.min_q_fc)
 
 
 @dataclasses.dataclass(frozen=True)

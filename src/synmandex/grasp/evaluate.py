@@ -44,7 +44,7 @@ class GraspEvaluation:
         contact_normals: (B, H, R, 3) object outward normals at them.
         n_contact_links: distinct links in contact (all hands).
         g1: Q_FC (L1 Ferrari-Canny margin) of the in-contact regions.
-        fc: ``g1 > 0``.
+        fc: ``g1 > 0`` (force closure).
         pen_hand_in_object_mm, pen_object_in_hand_mm, pen_self_mm, pen_hand_hand_mm: depths.
         pen_mm: the deepest of the four.
         gate_contact, gate_fc, gate_pen, valid: the gates and their conjunction.
@@ -135,7 +135,7 @@ def evaluate_grasps(problem: GraspProblem, state: GraspState) -> GraspEvaluation
 
     gate_contact = np_(n_links >= gc.min_contact_links)
     g1_np = np_(g1).astype(np.float64)
-    gate_fc = g1_np > 0
+    gate_fc = g1_np > gc.min_q_fc
     pen_mm = np_(pen_all.max(dim=-1).values).astype(np.float64)
     gate_pen = pen_mm <= gc.max_penetration_mm
     return GraspEvaluation(
@@ -144,7 +144,7 @@ def evaluate_grasps(problem: GraspProblem, state: GraspState) -> GraspEvaluation
         contact_normals=np_(nrm),
         n_contact_links=np_(n_links),
         g1=g1_np,
-        fc=gate_fc,
+        fc=g1_np > 0,
         pen_hand_in_object_mm=np_(pen_all[:, 0]).astype(np.float64),
         pen_object_in_hand_mm=np_(pen_all[:, 1]).astype(np.float64),
         pen_self_mm=np_(pen_all[:, 2]).astype(np.float64),

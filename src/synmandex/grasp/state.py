@@ -297,3 +297,51 @@ def _sample_active(
     chosen = order < k[:, None]  # (B, F)
     act[:, fingers] = chosen
     return act
+
+
+def approach_until_near(
+    problem: GraspProblem, state: GraspState, gap_m: float, max_travel_m: float, steps: int = 41
+) -> GraspState:
+    """Move each hand along its palm normal toward the object until it is ``gap_m`` away.
+
+    A retargeted human *pre*-grasp holds the hand backed off along its approach (the
+    synthesiser's pre-grasps stop several cm short of contact), while the optimiser's seed
+    regulariser pulls towards the seed: starting there, the optimiser has to travel that far
+    against it. This carries every hand straight along its palm normal (wrist frame
+    :func:`_palm_normal`, the approach a pre-grasp was backed off along): of ``steps``
+    travels in ``[0, max_travel_m]``, those before any surface point comes closer than
+    ``gap_m`` to the object (SDF) or to the table plane are allowed, and the allowed one that
+    brings the hand nearest the object wins; a hand already closer, or one whose palm faces
+    away from the object, stays where it is. Rotations and joints are unchanged.
+
+    Args:
+        problem: the grasp problem (object SDF, table, hands).
+        state: B seeds.
+        gap_m: the clearance to stop at (metres).
+        max_travel_m: the longest travel (metres).
+        steps: travels tried, evenly spaced (first 0).
+
+    Returns:
+        The moved state (same active regions).
+    """
+    s = torch.linspace(0.0, max_travel_m, steps, dtype=problem.dtype, device=problem.device)  # (S,)
+    hands = []
+    for h, hs in enumerate(state.hands):
+        hand = problem.opt_hands[h]
+        with torch.no_grad():
+            T = hs.T_object_wrist.detach()  # (B, 4, 4)
+            fk = hand.forward_kinematics(hs.q.detach(), T, limits="clamp")
+            pts = hand.surface_points(fk).points  # (B, P, 3) object frame
+            n = T[:, :3, :3] @ torch.tensor(_palm_normal(hand), dtype=T.dtype, device=T.device)  # (B, 3)
+            B, P, _ = pts.shape
+            moved = pts[:, None] + s[None, :, None, None] * n[:, None, None]  # (B, S, P, 3)
+            d = problem.sdf.query(moved.reshape(B, -1, 3)).sdf.reshape(B, steps, P).amin(-1)  # (B, S)
+            if problem.table is not None:
+                nt = torch.tensor(problem.table.normal, dtype=T.dtype, device=T.device)
+                dt = (moved @ nt - problem.table.offset).amin(-1)  # (B, S)
+                d = torch.minimum(d, dt)
+            clear = torch.cummin((d >= gap_m).to(torch.int64), dim=1).values.bool()  # (B, S) prefix
+            k = torch.where(clear, d, torch.full_like(d, float("inf"))).argmin(1)  # (B,); 0 if none
+            t = hs.t_object_wrist.detach() + s[k][:, None] * n
+        hands.append(HandState(t, hs.rot6d_object_wrist.detach(), hs.q.detach(), hs.active_regions))
+    return GraspState(tuple(hands))

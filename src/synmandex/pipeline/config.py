@@ -7,7 +7,7 @@ import hashlib
 from typing import Literal
 
 from synmandex.arm.config import ArmConfig, default_layout
-from synmandex.config import Config, require_in_range
+from synmandex.config import Config, require_in_range, require_non_negative
 from synmandex.errors import ConfigError
 from synmandex.grasp.config import EnergyConfig, GraspConfig
 from synmandex.retarget.solve import RetargetConfig
@@ -30,6 +30,11 @@ class ProposalConfig(Config):
     (:func:`~synmandex.pipeline.scene.scene_scores`): every keypoint ``table_margin_m``
     above the table, the forearm not pointing into it, the arms able to reach the wrists at
     the best object heading. ``oversample = 1`` keeps the prior's first ``seeds`` as drawn.
+
+    Before force-closure optimisation every retargeted pre-grasp hand moves along its palm
+    normal until it is ``approach_gap_m`` from the object, by at most ``approach_max_m``
+    (0 disables; :func:`~synmandex.grasp.state.approach_until_near`): a pre-grasp stops short
+    of contact, and the optimiser's seed regulariser would otherwise hold it there.
     """
 
     checkpoint: str | None = None
@@ -38,12 +43,16 @@ class ProposalConfig(Config):
     max_draws: int = 4
     oversample: int = 4
     table_margin_m: float = 0.015
+    approach_gap_m: float = 0.01
+    approach_max_m: float = 0.08
 
     def __post_init__(self) -> None:
         require_in_range("table_margin_m", self.table_margin_m, 0.0, 0.2)
         for name in ("ddim_steps", "max_draws", "oversample"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
                 raise ConfigError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        require_non_negative("approach_gap_m", self.approach_gap_m)
+        require_non_negative("approach_max_m", self.approach_max_m)
         if not (isinstance(self.project_steps, int) and self.project_steps >= 0):
             raise ConfigError(f"project_steps must be an integer >= 0, got {self.project_steps!r}")
 

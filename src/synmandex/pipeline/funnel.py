@@ -282,6 +282,11 @@ def _ground(
     if live.size == 0:
         return T_g, q_g, contacts, time.perf_counter() - t0
     init = _state(problem, c.T_pre[live], c.q_pre[live])
+    pc = cfg.proposals
+    if cfg.prior == "human" and pc.approach_max_m > 0:
+        from synmandex.grasp.state import approach_until_near
+
+        init = approach_until_near(problem, init, pc.approach_gap_m, pc.approach_max_m)
     if cfg.prior == "retarget-only":
         from synmandex.retarget.baselines import close_to_contact
 
@@ -330,7 +335,7 @@ def _ground(
                 f"{int(ev.n_contact_links[k])} links in contact < {gates.min_contact_links}",
             )
         elif not ev.gate_fc[k]:
-            c.fail(int(i), "fc", f"no force closure (Q_FC {ev.g1[k]:.2e} <= 0)")
+            c.fail(int(i), "fc", f"force-closure margin Q_FC {ev.g1[k]:.2e} <= {gates.min_q_fc:g}")
     return T_g, q_g, contacts, time.perf_counter() - t0
 
 
