@@ -255,3 +255,16 @@ def test_oversampled_proposals_are_seeded_and_above_the_table(box_scene: tuple[o
     s = a.metric("scene_score")
     assert (s > 0).all()  # three of twelve: none below the table margin
     assert all(f == "" or f == "retarget" for f in a.first_failed)
+
+
+def test_prior_pairs_keep_todays_bimanual_proposals(box_scene: tuple[object, np.ndarray]) -> None:
+    from synmandex.pipeline.funnel import _hands, _human_proposals
+
+    obj, T_wo = box_scene
+    pc = ProposalConfig(oversample=1, ddim_steps=4, project_steps=4, pairs="prior")
+    cfg = GenerateConfig(mode="bimanual", seeds=2, proposals=pc)
+    hands = _hands(cfg.hand_names)
+    T_old, q_old = _old_human_proposals(obj, cfg, hands, torch.Generator().manual_seed(5))
+    c, _ = _human_proposals(obj, cfg, hands, torch.Generator().manual_seed(5), T_wo)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(c.T_pre, T_old)
+    np.testing.assert_array_equal(c.q_pre, q_old)

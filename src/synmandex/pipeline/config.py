@@ -15,6 +15,7 @@ from synmandex.sim.config import DeriveConfig, SimConfig
 
 MODES = ("bimanual", "right", "left")
 PRIORS = ("human", "random", "retarget-only")
+PAIRS = ("prior", "composed")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -30,6 +31,11 @@ class ProposalConfig(Config):
     (:func:`~synmandex.pipeline.scene.scene_scores`): every keypoint ``table_margin_m``
     above the table, the forearm not pointing into it, the arms able to reach the wrists at
     the best object heading. ``oversample = 1`` keeps the prior's first ``seeds`` as drawn.
+
+    Two-hand pairs (``mode = "bimanual"``): ``pairs = "prior"`` samples the prior's own pairs
+    (it learned them from 34 training pairs); ``"composed"`` pairs ``oversample x seeds``
+    single right-hand samples with as many left hands mirrored from right-hand samples on the
+    mirrored object, by scene score (:mod:`synmandex.pipeline.pairs`).
     """
 
     checkpoint: str | None = None
@@ -38,9 +44,12 @@ class ProposalConfig(Config):
     max_draws: int = 4
     oversample: int = 4
     table_margin_m: float = 0.015
+    pairs: Literal["prior", "composed"] = "composed"
 
     def __post_init__(self) -> None:
         require_in_range("table_margin_m", self.table_margin_m, 0.0, 0.2)
+        if self.pairs not in PAIRS:
+            raise ConfigError(f"pairs must be one of {PAIRS}, got {self.pairs!r}")
         for name in ("ddim_steps", "max_draws", "oversample"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
                 raise ConfigError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")

@@ -131,7 +131,9 @@ def _human_proposals(
     With ``proposals.oversample`` M > 1 the prior draws M times as many and the ``seeds``
     best in the scene are kept (:func:`~synmandex.pipeline.scene.scene_scores`); the score
     is the metric ``scene_score``. A kept proposal with a keypoint below the table margin
-    (too few others) fails ``retarget``.
+    (too few others) fails ``retarget``. Two hands with ``proposals.pairs = "composed"``:
+    pairs of single-hand samples (:func:`~synmandex.pipeline.pairs.composed_proposals`),
+    scored and rejected the same way (and for overlapping hands).
     """
     from synmandex.human.prior.pregrasp import ProjectConfig, sample_pregrasps
     from synmandex.retarget.pregrasps import retarget_grasp_set, seed_rows
@@ -145,7 +147,17 @@ def _human_proposals(
     M = N * pc.oversample
     draws: list[tuple[HumanGraspSet, np.ndarray]] = []  # (sample, its rows (k, H))
     seconds = {"prior": 0.0, "retarget": 0.0, "scene": 0.0}
-    for _ in range(pc.max_draws):
+    composed = H == 2 and pc.pairs == "composed"
+    if composed:
+        from synmandex.pipeline.pairs import composed_proposals
+
+        comp = composed_proposals(
+            model, obj, N, pc, hands, gen, T_world_object, cfg.arm_config.layout, cfg.placement_yaws
+        )
+        draws.append((comp.grasps, scene.human_seed_rows(comp.grasps, sides)))
+        score, why, keep = comp.score, comp.why, np.arange(len(comp.score))
+        seconds.update(comp.seconds)
+    for _ in range(0 if composed else pc.max_draws):
         t0 = time.perf_counter()
         sample = sample_pregrasps(
             model, obj, M, gen, bimanual=H == 2, num_steps=pc.ddim_steps,
@@ -155,12 +167,13 @@ def _human_proposals(
         draws.append((sample.grasps, scene.human_seed_rows(sample.grasps, sides)))
         if sum(len(r) for _, r in draws) >= M:
             break
-    t0 = time.perf_counter()
-    score, why = _scene_scores(draws, cfg, hands, T_world_object)  # (B,), B rows
-    keep = np.arange(min(N, len(score)))
-    if pc.oversample > 1:
-        keep = scene.select_proposals(score, N, gen)
-    seconds["scene"] = time.perf_counter() - t0
+    if not composed:
+        t0 = time.perf_counter()
+        score, why = _scene_scores(draws, cfg, hands, T_world_object)  # (B,), B rows
+        keep = np.arange(min(N, len(score)))
+        if pc.oversample > 1:
+            keep = scene.select_proposals(score, N, gen)
+        seconds["scene"] = time.perf_counter() - t0
     T_rows: list[np.ndarray] = []
     q_rows: list[np.ndarray] = []
     self_d: list[np.ndarray] = []
@@ -203,7 +216,7 @@ def _human_proposals(
     for i in range(N):
         if i >= got:
             c.fail(i, "retarget", f"the prior drew {got} {what} in {pc.max_draws} draws of {M}")
-        elif pc.oversample > 1 and why[keep[i]]:
+        elif (pc.oversample > 1 or composed) and why[keep[i]]:
             c.fail(i, "retarget", why[keep[i]])
         elif not (np.isfinite(T_pre[i]).all() and np.isfinite(q_pre[i]).all()):
             c.fail(i, "retarget", "the retargeted pre-grasp is not finite")

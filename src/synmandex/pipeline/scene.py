@@ -140,6 +140,21 @@ def heading_scores(
     return score
 
 
+def hand_heights(keypoints_object: np.ndarray, T_world_object: np.ndarray, table_height: float) -> np.ndarray:
+    """Lowest keypoint of each hand above the table top (B, H) for keypoints (B, H, N, 3).
+
+    The object's heading turns about the table normal and does not change heights.
+    """
+    R, t = T_world_object[:3, :3], T_world_object[:3, 3]
+    z = np.einsum("j,bhnj->bhn", R[2], keypoints_object) + t[2] - table_height  # (B, H, N)
+    return np.asarray(z.min(axis=2))
+
+
+def forearm_heights(T_object_wrist: np.ndarray, T_world_object: np.ndarray) -> np.ndarray:
+    """World z (B, H) of each wrist's +z axis (the forearm) for wrists (B, H, 4, 4)."""
+    return np.asarray(np.einsum("j,bhj->bh", T_world_object[2, :3], T_object_wrist[..., :3, 2]))
+
+
 def scene_scores(
     keypoints_object: np.ndarray,
     T_object_wrist: np.ndarray,
@@ -170,11 +185,9 @@ def scene_scores(
     B, H = T_object_wrist.shape[:2]
     if keypoints_object.shape[:2] != (B, H) or keypoints_object.shape[-1] != 3:
         raise ShapeError(f"keypoints_object must have shape ({B}, {H}, N, 3), got {keypoints_object.shape}")
-    R, t = T_world_object[:3, :3], T_world_object[:3, 3]
-    z = np.einsum("j,bhnj->bhn", R[2], keypoints_object) + t[2] - table_height  # (B, H, N)
-    min_height = z.reshape(B, -1).min(axis=1)  # (B,)
+    min_height = hand_heights(keypoints_object, T_world_object, table_height).min(axis=1)  # (B,)
     rejected = min_height < margin_m
-    forearm_z = np.einsum("j,bhj->bh", R[2], T_object_wrist[..., :3, 2])  # (B, H)
+    forearm_z = forearm_heights(T_object_wrist, T_world_object)  # (B, H)
     yaws = 2 * np.pi * np.arange(n_yaws) / n_yaws
     per_heading = heading_scores(arms, order, T_world_object, T_object_wrist, yaws)  # (B, K)
     best = np.argmax(per_heading, axis=1)  # (B,)

@@ -18,6 +18,12 @@ sample (:func:`_approach`), then Adam steps on ``E = sum_c relu(margin - d_c)^2 
 w relu(min_c d_c - reach)^2``, with ``d_c = sdf(c) - r`` the skin distance at the capsule-axis
 points ``c`` (the bound the synthesiser uses). It pushes a penetrating hand out and pulls a
 far one in; the quality figures are reported with and without it.
+
+**Mirroring** (:func:`sample_left_by_mirroring`): a left hand on an object is the mirror
+image of a right hand on the mirrored object (object points ``S p``, ``S`` a reflection
+through a plane of the object frame): ``R_left = S R M``, ``t_left = S t`` with the hand
+mirror ``M = diag(1, -1, 1)``, the same joints and shape, so a prior trained on right hands
+also proposes left ones.
 """
 
 from __future__ import annotations
@@ -276,8 +282,7 @@ def sample_pregrasps(
         ShapeError: the model's layout is not :func:`feature_names`, or ``n`` < 1.
         DatasetError: the model has no label of the requested kind (single-hand or bimanual).
     """
-    if model.feature_names != feature_names():
-        raise ShapeError(f"the prior's columns are not the two-hand pre-grasp layout ({model.dim} columns)")
+    _check_layout(model)
     bi = torch.tensor([":" in lab for lab in model.label_names])
     allowed = bi if bimanual else ~bi
     if not bool(allowed.any()):
@@ -302,6 +307,92 @@ def sample_pregrasps(
             parts[side] = project_hands(hands[side], obj, p, cfg) if do_project else p
         sets.append(_assemble(obj, labels, parts, hands))
     return PregraspSample(grasps=sets[1], raw=sets[0])
+
+
+def _check_layout(model: PriorModel) -> None:
+    if model.feature_names != feature_names():
+        raise ShapeError(f"the prior's columns are not the two-hand pre-grasp layout ({model.dim} columns)")
+
+
+#: ``S``: the reflection of the object frame that :func:`sample_left_by_mirroring` uses (x -> -x).
+OBJECT_MIRROR: tuple[float, float, float] = (-1.0, 1.0, 1.0)
+#: ``M``: the wrist-frame mirror between the human hands (``p_left = M p_right``, docs/human.md).
+HAND_MIRROR: tuple[float, float, float] = (1.0, -1.0, 1.0)
+
+
+def mirror_right_to_left(p: HandParams, reflection: tuple[float, float, float] = OBJECT_MIRROR) -> HandParams:
+    """Right hands on the mirrored object ``S X`` -> the mirror-image left hands on ``X``.
+
+    With ``S = diag(reflection)`` (a reflection, ``det S = -1``) and the hand mirror
+    ``M = diag(1, -1, 1)``: ``R_left = S R M``, ``t_left = S t``, the same joints and shape.
+    Why: a left hand's wrist-frame keypoints are ``M k`` where the right hand's are ``k``
+    (same joints and shape), so its object-frame keypoints are ``S R M M k + S t =
+    S (R k + t)``: the reflection of the right hand's keypoints. ``det(S R M) = +1``, so
+    ``R_left`` is a rotation. Every entry only changes sign: exact in floating point.
+
+    Args:
+        p: n right hands (``R`` (n, 3, 3), ``t`` (n, 3), ``pose`` (n, 24), ``shape`` (n, 31))
+            in the frame of the mirrored object.
+        reflection: the diagonal of ``S``, one entry -1 and two +1.
+
+    Raises:
+        ShapeError: ``reflection`` is not a reflection through a coordinate plane.
+    """
+    if sorted(reflection) != [-1.0, 1.0, 1.0]:
+        raise ShapeError(f"reflection must be a permutation of (-1, 1, 1), got {reflection}")
+    s = torch.tensor(reflection, dtype=p.R.dtype, device=p.R.device)  # (3,)
+    m = torch.tensor(HAND_MIRROR, dtype=p.R.dtype, device=p.R.device)  # (3,)
+    return HandParams(p.R * (s[:, None] * m[None, :]), p.t * s, p.pose, p.shape)  # (n, 3, 3), (n, 3)
+
+
+def sample_left_by_mirroring(
+    model: PriorModel,
+    obj: PreparedObject,
+    n: int,
+    generator: torch.Generator | None = None,
+    num_steps: int = 20,
+    project: ProjectConfig | None = None,
+    n_points: int = 1024,
+    reflection: tuple[float, float, float] = OBJECT_MIRROR,
+) -> PregraspSample:
+    """Draw ``n`` left-hand pre-grasps on ``obj`` from the prior's right-hand grasps.
+
+    A prior trained on right hands only has no left-hand labels. A left hand on an object
+    ``X`` is the mirror image of a right hand on the mirrored object ``S X``, ``S =
+    diag(reflection)`` (a reflection through a plane of the object frame). Steps:
+
+    1. condition the prior on the mirrored surface points ``S p`` (P, 3) and draw ``n``
+       single right-hand grasps ``(R, t, pose, shape)`` (labels: the single right-hand ones);
+    2. mirror each into a left hand on ``X``: ``R_left = S R M``, ``t_left = S t``, the same
+       joints and shape, ``M = diag(1, -1, 1)`` (:func:`mirror_right_to_left`); its 21
+       keypoints are ``S`` applied to the right hand's on ``S X``;
+    3. the skin projection (:func:`project_hands`) of the left hands on ``X`` (``project``;
+       ``None``: none).
+
+    Returns:
+        :class:`PregraspSample` of ``n`` rows, side ``"left"``, pattern ``"single"``, the
+        right-hand type names; ``raw`` before the projection.
+
+    Raises:
+        ShapeError: the model's layout is not :func:`feature_names`, or ``n`` < 1.
+        DatasetError: the model has no single right-hand label.
+    """
+    _check_layout(model)
+    allowed = torch.tensor([label_uses(lab) == (True, False) for lab in model.label_names])
+    if not bool(allowed.any()):
+        raise DatasetError(f"this prior has no single right-hand grasps; labels: {list(model.label_names)}")
+    S = torch.tensor(reflection, dtype=obj.surface_points.dtype)  # (3,)
+    pts = obj.surface_points[:n_points] * S  # (P, 3) the mirrored object
+    out = model.sample(pts, n, generator, num_steps=num_steps, allowed=allowed)
+    h = out.h.cpu().to(torch.float32)  # (n, 2 x 64), right half used
+    labels = [model.label_names[int(i)] + "@left" for i in out.label]
+    hands = {s: HumanHand(s) for s in SIDES}  # type: ignore[arg-type]
+    H = len(hand_feature_names())
+    left = mirror_right_to_left(_decode_hand(h[:, :H], hands["right"]), reflection)
+    cfg = project or ProjectConfig(steps=0)
+    raw = _assemble(obj, labels, {"left": left}, hands)
+    grasps = _assemble(obj, labels, {"left": project_hands(hands["left"], obj, left, cfg)}, hands)
+    return PregraspSample(grasps=grasps, raw=raw)
 
 
 def _assemble(
@@ -405,6 +496,8 @@ def pregrasp_quality(grasps: HumanGraspSet, obj: PreparedObject) -> PregraspQual
 
 
 __all__ = [
+    "HAND_MIRROR",
+    "OBJECT_MIRROR",
     "PATTERN_ROLES",
     "SIDES",
     "HandParams",
@@ -415,9 +508,11 @@ __all__ = [
     "grasp_labels",
     "hand_feature_names",
     "label_uses",
+    "mirror_right_to_left",
     "pregrasp_prior_data",
     "pregrasp_quality",
     "project_hands",
+    "sample_left_by_mirroring",
     "sample_pregrasps",
     "skin_distance",
 ]
