@@ -188,6 +188,29 @@ def test_dexgraspbench_bad_inputs(tmp_path: Path, cylinder: SimObject, power_gra
     assert rec.hands[0].hand == "xhand_right"
 
 
+class _Shell:
+    def __init__(self, command: str) -> None:
+        self.command = command
+
+    def __reduce__(self) -> tuple[object, tuple[str]]:
+        import os
+
+        return os.system, (self.command,)
+
+
+def test_dexgraspbench_import_runs_no_code(
+    tmp_path: Path, cylinder: SimObject, power_grasp: GraspRecord
+) -> None:
+    """A grasp file whose pickle calls os.system is refused before anything runs (issue 22)."""
+    (f,) = export_dexgraspbench([power_grasp], tmp_path, {"cyl": cylinder})
+    data = np.load(f, allow_pickle=True).item()
+    marker = tmp_path / "pwned"
+    np.save(f, np.asarray({**data, "hand": _Shell(f"touch {marker}")}, dtype=object), allow_pickle=True)
+    with pytest.raises(DatasetError, match=r"0\.npy: .*'posix\.system'.*refused"):
+        import_dexgraspbench(tmp_path)
+    assert not marker.exists()
+
+
 def test_record_shape_errors(hand: HandModel, power_grasp: GraspRecord) -> None:
     with pytest.raises(ShapeError, match=r"\(4, 4\)"):
         GraspRecord("cyl", np.eye(3), power_grasp.hands)

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from synmandex._io import load_pickled_npy
 from synmandex.errors import AssetNotFoundError, ConfigError, DatasetError, ShapeError
 from synmandex.hands import get_hand, list_hands
 from synmandex.objects import ConvexPart, MassProperties
@@ -201,7 +202,9 @@ def import_dexgraspbench(
 
     Raises:
         AssetNotFoundError: missing files or object folders. DatasetError: a file that is not
-        a grasp dict or lacks keys. ShapeError: qpos of the wrong length for the hand.
+        a grasp dict or lacks keys, or whose pickle refers to anything but NumPy arrays,
+        dtypes, scalars and plain containers (``synmandex._io.load_pickled_npy``; nothing in
+        the file is run). ShapeError: qpos of the wrong length for the hand.
         ConfigError: no hand given and none in the file.
     """
     p = Path(path)
@@ -218,7 +221,9 @@ def import_dexgraspbench(
     folders: dict[tuple[Path, float], SimObject] = {}
     for f in files:
         try:
-            data = np.load(f, allow_pickle=True).item()
+            data = load_pickled_npy(f).item()
+        except DatasetError:
+            raise
         except (OSError, ValueError) as exc:
             raise DatasetError(f"{f}: cannot read a grasp dict: {exc}") from exc
         if not isinstance(data, dict):
