@@ -15,6 +15,7 @@ import pytest
 from synmandex.dataset import DatasetWriter, funnel_counts, open_dataset, validate_dataset
 from synmandex.dataset.report import report_json, write_report_html
 from synmandex.environment import probe_render_backend
+from synmandex.errors import DatasetError
 
 from .synthetic import make_entry, make_posed_entry
 
@@ -108,3 +109,39 @@ def test_cli_report_without_renders(run: Path, capsys: pytest.CaptureFixture[str
     assert main(["dataset", "report", str(run), "--renders", "0"]) == 0
     assert "report.html" in capsys.readouterr().out
     assert "<h2>Per object</h2>" in (run / "report.html").read_text()
+
+
+def test_reports_carry_the_marker_and_foreign_ones_are_not_overwritten(tmp_path: Path) -> None:
+    """Issue 22, item 2c: a report.html / report.json synmandex did not write stays as it was."""
+    from synmandex.dataset.report import GENERATOR, check_report_target
+
+    with DatasetWriter(tmp_path, META, fsync=False) as w:
+        w.write_object(make_entry())
+    page = write_report_html(tmp_path, renders=False).read_text()
+    assert f'<meta name="generator" content="{GENERATOR}">' in page
+    write_report_html(tmp_path, renders=False)  # ours: replaced
+    assert report_json(open_dataset(tmp_path))["generator"] == "synmandex"
+    html_path, json_path = tmp_path / "report.html", tmp_path / "report.json"
+    html_path.write_text("<html><body>my notes</body></html>")
+    with pytest.raises(
+        DatasetError, match=r"report\.html exists and has no <meta name=\"generator\".*refusing"
+    ):
+        write_report_html(tmp_path, renders=False)
+    assert html_path.read_text() == "<html><body>my notes</body></html>"
+    html_path.write_text("<!doctype html><html><head></head><body><h1>synmandex run report</h1>")
+    write_report_html(tmp_path, renders=False)  # written before the marker existed: ours
+    for foreign, why in [
+        ('{"funnel": {}}', 'has no "generator"'),
+        ("[1, 2]", 'has no "generator"'),
+        ("x,y\n1,2", "is not JSON"),
+    ]:
+        json_path.write_text(foreign)
+        with pytest.raises(DatasetError, match=f"report\\.json exists and {why}"):
+            check_report_target(json_path)
+    legacy = dict.fromkeys(("funnel", "per_object", "overall", "mode", "prior", "hands"))
+    json_path.write_text(json.dumps(legacy))
+    check_report_target(json_path)
+    json_path.unlink()
+    json_path.mkdir()
+    with pytest.raises(DatasetError, match="not a regular file"):
+        check_report_target(json_path)

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -191,6 +192,57 @@ def test_typed_errors_for_bad_stores(tmp_path: Path) -> None:
         ds.entry("mug")
     with pytest.raises(DatasetError, match="no object 'cup'; objects: mug"):
         ds.entry("cup")
+
+
+def _tree(root: Path) -> dict[str, bytes | None]:
+    """Every path under ``root`` with its bytes (None for folders): a snapshot to compare."""
+    return {str(p.relative_to(root)): None if p.is_dir() else p.read_bytes() for p in sorted(root.rglob("*"))}
+
+
+def test_lost_root_zarr_json_is_refused_not_wiped(tmp_path: Path) -> None:
+    """Issue 22, item 2a: a run whose root zarr.json is gone is refused; its objects stay."""
+    with DatasetWriter(tmp_path, META, fsync=False) as w:
+        w.write_object(make_entry())
+    (tmp_path / "dataset.zarr" / "zarr.json").unlink()
+    before = _tree(tmp_path)
+    for overwrite in (False, True):
+        with pytest.raises(DatasetError, match=r"no root zarr\.json but holds 1 object folder.*\(mug\)"):
+            DatasetWriter(tmp_path, META, overwrite=overwrite)
+    assert _tree(tmp_path) == before
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda d: (d.mkdir(), (d / "notes.txt").write_text("mine")),
+        lambda d: (
+            d.mkdir(),
+            (d / "zarr.json").write_text('{"zarr_format": 3, "node_type": "group", "attributes": {}}'),
+        ),
+        lambda d: (d.mkdir(), (d / "zarr.json").write_bytes(b"\x00\xff binary")),
+        lambda d: d.write_text("a file, not a folder"),
+    ],
+    ids=["user-files", "foreign-zarr-group", "garbled-root", "a-file"],
+)
+def test_foreign_dataset_folder_is_refused_not_emptied(
+    tmp_path: Path, make: Callable[[Path], object]
+) -> None:
+    """Issue 22, item 2b: a dataset.zarr synmandex did not write is never emptied."""
+    make(tmp_path / "dataset.zarr")
+    before = _tree(tmp_path)
+    for overwrite in (False, True):
+        with pytest.raises(
+            DatasetError, match="not recognisably a synmandex dataset; refused, nothing was touched"
+        ):
+            DatasetWriter(tmp_path, META, overwrite=overwrite)
+    assert _tree(tmp_path) == before  # the lock file it created is gone again
+
+
+def test_empty_dataset_folder_is_used(tmp_path: Path) -> None:
+    (tmp_path / "dataset.zarr").mkdir()
+    with DatasetWriter(tmp_path, META, fsync=False) as w:
+        w.write_object(make_entry())
+    assert open_dataset(tmp_path).objects == ("mug",)
 
 
 def test_synthetic_entry_is_valid() -> None:

@@ -253,3 +253,31 @@ def test_report_json_has_the_rates_and_the_cost_of_the_job(tmp_path: Path) -> No
     assert cost["object_seconds"] == entry.provenance["seconds"]["total"]
     assert cost["run_seconds"] == pytest.approx(s.seconds, abs=1e-3)
     assert 0 < cost["cpu_seconds"] < 4 * s.seconds  # this process, one torch thread, plus workers
+
+
+def _tree(root: Path) -> dict[str, bytes | None]:
+    return {str(p.relative_to(root)): None if p.is_dir() else p.read_bytes() for p in sorted(root.rglob("*"))}
+
+
+def test_resume_without_root_zarr_json_touches_nothing(tmp_path: Path) -> None:
+    """Issue 22, item 2a: --resume on a run whose dataset.zarr/zarr.json is missing is refused
+    (it used to open the store with mode "w", deleting every committed object)."""
+    box = tmp_path / "dataset.zarr" / "objects" / "box"
+    box.mkdir(parents=True)
+    (box / "zarr.json").write_text('{"zarr_format": 3, "node_type": "group", "attributes": {}}')
+    before = _tree(tmp_path)
+    with pytest.raises(
+        DatasetError, match=r"no root zarr\.json but holds 1 object folder.*cannot be resumed"
+    ):
+        generate(["box"], tiny(seeds=2, iterations=2), tmp_path, resume=True, workers=1, html=False)
+    assert _tree(tmp_path) == before
+
+
+@pytest.mark.parametrize("name", ["report.json", "report.html"])
+def test_foreign_reports_in_out_are_refused_before_any_work(tmp_path: Path, name: str) -> None:
+    """Issue 22, item 2c: a user's report.json / report.html in --out is not overwritten."""
+    (tmp_path / name).write_text("my own notes")
+    before = _tree(tmp_path)
+    with pytest.raises(DatasetError, match=f"{name} exists and .*refusing to overwrite"):
+        generate(["box"], tiny(seeds=2, iterations=2), tmp_path, workers=1, html=True)
+    assert _tree(tmp_path) == before  # no dataset.zarr, no lock: refused before anything

@@ -7,6 +7,11 @@ one, :func:`report_json` of the dataset) into ``RUN_DIR/report.html``: the funne
 and an inline SVG bar chart, per-object and quantile tables, offscreen renders of admitted
 grasps and one example of each failure type present (inline base64 PNG, so the file stands
 alone). Renders need an offscreen GL (``MUJOCO_GL=egl``); when one fails the report says so.
+
+Both files carry a marker (``"generator": "synmandex"`` in report.json, a
+``<meta name="generator" content="synmandex">`` tag in report.html), and
+:func:`check_report_target` refuses to overwrite a file of either name that lacks it: a
+user's own ``report.json`` in a run folder is never replaced.
 """
 
 from __future__ import annotations
@@ -33,12 +38,71 @@ from synmandex.dataset.rates import (
 )
 from synmandex.dataset.schema import FAILURE_LABELS, FAILURE_STAGE, FUNNEL_STAGES, ObjectEntry, funnel_counts
 from synmandex.dataset.store import Dataset, open_dataset
-from synmandex.errors import ConfigError, SynmandexError
+from synmandex.errors import ConfigError, DatasetError, SynmandexError
 
-__all__ = ["REPORT_HTML", "REPORT_JSON", "metric_stats", "report_json", "write_report_html"]
+__all__ = [
+    "GENERATOR",
+    "REPORT_HTML",
+    "REPORT_JSON",
+    "check_report_target",
+    "metric_stats",
+    "report_json",
+    "write_report_html",
+]
 
 REPORT_JSON = "report.json"
 REPORT_HTML = "report.html"
+#: The marker of the reports synmandex writes: report.json's ``generator`` value, and the
+#: content of report.html's ``<meta name="generator">`` tag.
+GENERATOR = "synmandex"
+_HTML_MARKER = f'<meta name="generator" content="{GENERATOR}">'
+# Reports written before the markers existed: report.json's top-level keys, report.html's title.
+_LEGACY_JSON_KEYS = ("funnel", "per_object", "overall", "mode", "prior", "hands")
+_LEGACY_HTML = "<h1>synmandex run report</h1>"
+
+
+def _owned_by_us(path: Path) -> str | None:
+    """Why the existing file ``path`` is not a report synmandex wrote, or ``None`` when it is."""
+    if path.is_symlink() or not path.is_file():
+        return "is not a regular file"
+    if path.suffix == ".html":
+        with path.open("rb") as fh:
+            head = fh.read(1 << 16).decode("utf-8", errors="replace")
+        if _HTML_MARKER in head or _LEGACY_HTML in head:
+            return None
+        return f"has no {_HTML_MARKER} tag"
+    try:
+        doc = json.loads(path.read_bytes())
+    except (OSError, ValueError):
+        return "is not JSON"
+    if isinstance(doc, dict) and (
+        doc.get("generator") == GENERATOR or all(k in doc for k in _LEGACY_JSON_KEYS)
+    ):
+        return None
+    return f'has no "generator": "{GENERATOR}" key'
+
+
+def check_report_target(path: str | Path) -> None:
+    """Refuse to write a report over a file synmandex did not write.
+
+    Passes when ``path`` is absent or holds a report with our marker (or a report written
+    before the markers existed: report.json with the report keys, report.html with its
+    title).
+
+    Raises:
+        DatasetError: ``path`` exists and is something else (named, with the reason).
+    """
+    p = Path(path)
+    if not p.exists() and not p.is_symlink():
+        return
+    reason = _owned_by_us(p)
+    if reason is not None:
+        raise DatasetError(
+            f"{p} exists and {reason}, so synmandex did not write it; refusing to overwrite it: "
+            "move it aside or choose another run folder"
+        )
+
+
 QUANTILES = {"q05": 0.05, "q50": 0.5, "q95": 0.95}
 
 
@@ -108,6 +172,7 @@ def report_json(
         provenances, total.lift_admitted, meta.get("mode"), meta.get("prior"), seconds, cpu_seconds
     )
     return {
+        "generator": GENERATOR,
         "funnel": {s: sum(o["funnel"][s] for o in per_object.values()) for s in FUNNEL_STAGES},
         "admission": total.to_dict(),
         "per_object": per_object,
@@ -314,17 +379,20 @@ def write_report_html(
         renders: render grasps at all (off: tables only).
 
     Raises:
-        AssetNotFoundError, DatasetError: no dataset in ``run_dir``. ConfigError: a
+        AssetNotFoundError, DatasetError: no dataset in ``run_dir``, or a ``report.html``
+        there that synmandex did not write (:func:`check_report_target`). ConfigError: a
         ``report.json`` that is not JSON or lacks ``funnel``.
     """
     t0 = time.perf_counter()
     run = Path(run_dir)
+    target = run / REPORT_HTML
+    check_report_target(target)
     ds = open_dataset(run)
     rep = _load_report(run, ds)
     funnel = rep["funnel"]
     top = max(1, int(funnel.get("proposals", 0)))
     title = f"synmandex report: {html.escape(str(run))}"
-    out = [f"<!doctype html><html><head><meta charset='utf-8'><title>{title}</title>"]
+    out = [f"<!doctype html><html><head><meta charset='utf-8'>{_HTML_MARKER}<title>{title}</title>"]
     out.append(f"<style>{_CSS}</style></head><body><h1>synmandex run report</h1>")
     info: list[list[Any]] = [
         ["run", str(run)], ["hands", rep.get("hands")], ["mode", rep.get("mode")],
@@ -374,6 +442,6 @@ def write_report_html(
             if lab in failures:
                 out.append(f"<h3>{lab}</h3>{failures[lab]}")
     out.append(f"<p><small>written in {time.perf_counter() - t0:.1f} s</small></p></body></html>")
-    target = run / REPORT_HTML
+    check_report_target(target)  # again: the renders take a while
     atomic_write_bytes(target, "\n".join(out).encode())
     return target

@@ -234,6 +234,48 @@ def _hidden(p: Path) -> bool:
     return p.name.startswith(".")
 
 
+#: The root attributes every store synmandex writes carries (any schema version).
+_ROOT_ATTRS = ("schema_version", "meta_hash", "meta")
+
+
+def _foreign_store_reason(path: Path) -> str | None:
+    """Why ``path`` (a run's ``dataset.zarr``) is not a store synmandex wrote, or ``None``.
+
+    ``None`` when the path is absent, an empty folder, or a zarr v3 group whose root
+    ``zarr.json`` carries :data:`_ROOT_ATTRS`; otherwise the reason in words, e.g. a folder of
+    someone's files, or a run whose root ``zarr.json`` was lost (its objects are then named).
+    A writer refuses such a path instead of opening it with zarr's mode ``"w"``, which would
+    delete everything in it.
+    """
+    if not path.exists() and not path.is_symlink():
+        return None
+    if not path.is_dir():
+        return "exists and is not a folder"
+    root = path / "zarr.json"
+    if not root.is_file():
+        if not any(path.iterdir()):
+            return None
+        folder = path / OBJECTS
+        objects = sorted(p.name for p in folder.iterdir() if p.is_dir()) if folder.is_dir() else []
+        held = (
+            f" but holds {len(objects)} object folder(s) under {OBJECTS}/ ({', '.join(objects[:5])}), "
+            "so its root metadata was lost and the run cannot be resumed"
+            if objects
+            else " and is not empty"
+        )
+        return f"has no root zarr.json{held}"
+    try:
+        doc = json.loads(root.read_bytes())
+    except (OSError, ValueError) as exc:
+        return f"has a root zarr.json that is not JSON ({exc})"
+    attrs = doc.get("attributes") if isinstance(doc, dict) else None
+    if not isinstance(doc, dict) or doc.get("zarr_format") != 3 or doc.get("node_type") != "group":
+        return "has a root zarr.json that is not a zarr v3 group"
+    if not isinstance(attrs, dict) or not set(_ROOT_ATTRS) <= set(attrs):
+        return f"has a root zarr.json without synmandex's attributes {list(_ROOT_ATTRS)}"
+    return None
+
+
 class Dataset:
     """A run's dataset opened for reading (:func:`open_dataset`).
 
@@ -372,7 +414,10 @@ class DatasetWriter:
     Raises:
         ConfigError: ``meta`` is not JSON-serialisable.
         DatasetMismatchError: the existing dataset has another meta.
-        DatasetError: another writer holds the lock, or the store has another schema version.
+        DatasetError: another writer holds the lock, the store has another schema version, or
+            ``dataset.zarr`` exists and is not a store synmandex wrote
+            (:func:`_foreign_store_reason`: someone's files, a lost root ``zarr.json``); such a
+            path is never emptied, ``overwrite`` or not.
     """
 
     def __init__(
@@ -387,7 +432,9 @@ class DatasetWriter:
         self.meta = json.loads(_canonical(meta))
         self.meta_hash = meta_hash(meta)
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self._lock = os.open(self.run_dir / LOCK_NAME, os.O_RDWR | os.O_CREAT, 0o644)
+        lock_path = self.run_dir / LOCK_NAME
+        new_lock = not lock_path.exists()
+        self._lock = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -398,11 +445,20 @@ class DatasetWriter:
             self._open(overwrite)
         except BaseException:
             self.close()
+            if new_lock:
+                lock_path.unlink(missing_ok=True)
             raise
 
     def _open(self, overwrite: bool) -> None:
         import zarr
 
+        reason = _foreign_store_reason(self.path)
+        if reason is not None:
+            raise DatasetError(
+                f"{self.path} {reason}: not recognisably a synmandex dataset; refused, nothing was "
+                "touched (synmandex never empties a store it cannot recognise as its own, overwrite "
+                "or not); move it aside or choose another run folder"
+            )
         if (self.path / "zarr.json").is_file():
             root = zarr.open_group(store=str(self.path), mode="r", zarr_format=3)
             attrs = _attrs(root)
@@ -424,7 +480,8 @@ class DatasetWriter:
                     "or overwrite to delete it"
                 )
             shutil.rmtree(self.path)
-        root = zarr.open_group(store=str(self.path), mode="w", zarr_format=3)
+        # "w-": create only; the path is absent, an empty folder or our own store just removed
+        root = zarr.open_group(store=str(self.path), mode="w-", zarr_format=3)
         root.create_group(OBJECTS)
         root.attrs.update(
             {

@@ -144,14 +144,20 @@ def generate(
 
     Raises:
         ConfigError: a run folder with entries and no ``resume``, or one written with other
-            settings. OptionalDependencyError: ``ray_address`` without the ``ray`` extra.
+            settings. DatasetError: a ``dataset.zarr`` in ``out`` that synmandex cannot
+            recognise as its own (someone's files, a lost root ``zarr.json``), or a
+            ``report.json`` / ``report.html`` it did not write; refused before any work, nothing
+            touched. OptionalDependencyError: ``ray_address`` without the ``ray`` extra.
     """
     from synmandex.dataset import DatasetWriter
+    from synmandex.dataset.report import REPORT_HTML, REPORT_JSON, check_report_target
     from synmandex.sim.evaluate import default_workers
 
     t0, cpu0 = time.perf_counter(), process_tree_cpu_seconds()
     sources = resolve_objects(objects)
     run_dir = Path(out)
+    for report_name in (REPORT_JSON, REPORT_HTML) if html else (REPORT_JSON,):
+        check_report_target(run_dir / report_name)  # before any work: refuse a folder with foreign reports
     names = [entry_name(s) for s in sources]
     generated: list[str] = []
     with DatasetWriter(run_dir, run_meta(config)) as writer:
@@ -240,11 +246,12 @@ def write_report(
 ) -> dict[str, Any]:
     """Write ``report.json`` from the stored entries (atomically); returns it."""
     from synmandex.dataset import open_dataset
-    from synmandex.dataset.report import report_json
+    from synmandex.dataset.report import REPORT_JSON, check_report_target, report_json
 
     cpu = None if cpu_seconds is None else round(cpu_seconds, 3)
     report = report_json(
         open_dataset(run_dir), seconds=round(seconds, 3), config=config.to_dict(), cpu_seconds=cpu
     )
-    atomic_write(run_dir / "report.json", lambda p: p.write_text(json.dumps(report, indent=2) + "\n"))
+    check_report_target(run_dir / REPORT_JSON)
+    atomic_write(run_dir / REPORT_JSON, lambda p: p.write_text(json.dumps(report, indent=2) + "\n"))
     return report
