@@ -82,3 +82,13 @@ def test_added_capsule_sits_inside_the_mesh_over_the_worst_points() -> None:
 def test_bad_fit_config_raises(kw: dict[str, object]) -> None:
     with pytest.raises(ConfigError):
         FitConfig(**kw)  # type: ignore[arg-type]
+
+
+def test_capsule_count_errors_name_the_field_given() -> None:
+    """Issue 22, item 9: ``--max-capsules 0`` was reported as a bad min_capsules."""
+    with pytest.raises(
+        ConfigError, match=r"^max_capsules must be an integer in \[1, 32\], got max_capsules=0$"
+    ):
+        FitConfig(max_capsules=0)
+    with pytest.raises(ConfigError, match=r"min_capsules must .*max_capsules=3\], got min_capsules=4"):
+        FitConfig(min_capsules=4, max_capsules=3)

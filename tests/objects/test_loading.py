@@ -165,3 +165,14 @@ def test_the_loader_never_crashes_on_broken_meshes(case: tuple[np.ndarray, np.nd
     assert loaded.mesh.volume > 0
     assert np.isfinite(loaded.mesh.vertices).all()
     assert 0.005 <= float(np.max(loaded.mesh.extents)) <= 2.0 * 1.1
+
+
+def test_a_directory_is_not_reported_as_missing(tmp_path: Path) -> None:
+    """Issue 22, item 9: a folder passed as a mesh was reported as "not found"."""
+    from synmandex.objects import prepare
+
+    folder = tmp_path / "scan.obj"
+    folder.mkdir()
+    for load in (load_mesh, prepare):
+        with pytest.raises(MeshError, match=r"scan\.obj is a directory, not a mesh file"):
+            load(folder)

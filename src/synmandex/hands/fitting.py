@@ -58,14 +58,14 @@ class FitConfig(Config):
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.min_capsules, int) and 1 <= self.min_capsules <= self.max_capsules):
-            raise ConfigError(
-                "min_capsules must be an integer in [1, max_capsules], "
-                f"got min_capsules={self.min_capsules!r}"
-            )
         if not (isinstance(self.max_capsules, int) and 1 <= self.max_capsules <= 32):
             raise ConfigError(
                 f"max_capsules must be an integer in [1, 32], got max_capsules={self.max_capsules!r}"
+            )
+        if not (isinstance(self.min_capsules, int) and 1 <= self.min_capsules <= self.max_capsules):
+            raise ConfigError(
+                f"min_capsules must be an integer in [1, max_capsules={self.max_capsules}], "
+                f"got min_capsules={self.min_capsules!r}"
             )
         for name in ("surface_samples", "iterations"):
             v = getattr(self, name)

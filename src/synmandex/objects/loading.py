@@ -65,11 +65,15 @@ def load_mesh(path: str | Path, config: LoadConfig | None = None) -> LoadedMesh:
 
     Raises:
         AssetNotFoundError: the file does not exist.
-        MeshError: unsupported format, unparsable, empty, non-finite, implausible size,
+        MeshError: a directory, unsupported format, unparsable, empty, non-finite, implausible size,
             no volume, or broken in a way that cannot be repaired safely.
     """
     config = config or LoadConfig()
     p = Path(path)
+    if p.is_dir():
+        raise MeshError(
+            f"{p} is a directory, not a mesh file; supported formats: {', '.join(SUPPORTED_FORMATS)}"
+        )
     if not p.is_file():
         raise AssetNotFoundError(f"mesh file not found: {p}")
     suffix = p.suffix.lower().lstrip(".")

@@ -409,6 +409,7 @@ def _stable(
     """Six-direction floating-hand validation of the grounded candidates; (N, H, J) squeeze
     joints (the grasp joints where a candidate did not get this far) and seconds."""
     from synmandex.sim.evaluate import validate_records
+    from synmandex.sim.protocol import failure_reason
     from synmandex.sim.record import GraspRecord, SimObject
 
     t0 = time.perf_counter()
@@ -429,11 +430,7 @@ def _stable(
         for i, v in zip(live, verdicts, strict=True):
             disp[i], rot[i] = v.displacement_m * 1000.0, v.rotation_deg
             if not v.passed:
-                c.fail(
-                    int(i), "stable",
-                    f"six-dir: the object moved {v.displacement_m * 1000:.1f} mm / {v.rotation_deg:.1f} deg "
-                    f"under {v.failed_phase}",
-                )  # fmt: skip
+                c.fail(int(i), "stable", failure_reason(v, cfg.sim))
     return q_sq, time.perf_counter() - t0
 
 
@@ -539,7 +536,13 @@ def _why(r: RolloutResult, pos_m: float, rot_deg: float, threshold_m: float) -> 
         return "the pre-grasp or the approach path hits the table or the object"
     if r.label == "arm_collision":
         return "an arm hits the table, the object or the other arm at the grasp or during the lift"
-    return f"rose {r.lift_m * 100:.1f} cm (need {threshold_m * 100:.0f} cm), or not held at the end"
+    need = f"(need more than {threshold_m * 100:.0f} cm)"
+    if not r.lift_m > threshold_m:
+        return f"rose only {r.lift_m * 100:.1f} cm at most {need}"
+    if not r.final_rise_m > threshold_m:
+        end = f"{r.final_rise_m * 100:.1f} cm by the end of the hold"
+        return f"rose {r.lift_m * 100:.1f} cm, then slipped to {end} {need}"
+    return f"rose {r.lift_m * 100:.1f} cm, but no hand held the object at the end of the hold"
 
 
 def generate_object(

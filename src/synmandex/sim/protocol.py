@@ -70,6 +70,30 @@ class Verdict:
         }
 
 
+def failure_reason(verdict: Verdict, config: SimConfig) -> str:
+    """A failed verdict in words (``""`` when it passed), for reports.
+
+    The pre-grasp checks say how deep the pre-grasp penetrates (their displacement is a
+    penetration, not a motion); the other phases how far the object moved and turned.
+    """
+    if verdict.passed:
+        return ""
+    phase = next((p for p in verdict.phases if not p.passed), None)
+    depth_mm = (phase.displacement_m if phase is not None else float("nan")) * 1000.0
+    name = verdict.protocol
+    if verdict.failed_phase == "pregrasp":
+        limit = f"(limit {config.max_pregrasp_penetration_m * 1000.0:.0f} mm)"
+        return f"{name}: the pre-grasp penetrates the object by {depth_mm:.1f} mm {limit}"
+    if verdict.failed_phase == "pregrasp_self":
+        lim = config.max_pregrasp_self_penetration_m
+        limit_s = "" if lim is None else f" (limit {lim * 1000.0:.0f} mm)"
+        return f"{name}: the hands penetrate each other by {depth_mm:.1f} mm at the pre-grasp{limit_s}"
+    return (
+        f"{name}: the object moved {verdict.displacement_m * 1000:.1f} mm / "
+        f"{verdict.rotation_deg:.1f} deg under {verdict.failed_phase}"
+    )
+
+
 class PoseTracker:
     """Largest displacement and rotation of the object from a reference pose (7,)."""
 
