@@ -86,11 +86,25 @@ class Config:
 
     @classmethod
     def load(cls: type[C], path: str | Path) -> C:
-        """Read a config written by :meth:`save`."""
+        """Read a config written by :meth:`save` (or by hand: YAML, or JSON for a .json suffix).
+
+        Raises:
+            ConfigError: a missing file, a directory, an unreadable or non-UTF-8 (binary)
+                file, invalid YAML/JSON, or invalid values.
+        """
         p = Path(path)
+        if p.is_dir():
+            raise ConfigError(f"{cls.__name__}: {p} is a directory, not a config file")
         if not p.is_file():
             raise ConfigError(f"{cls.__name__}: config file not found: {p}")
-        text = p.read_text()
+        try:
+            text = p.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ConfigError(
+                f"{cls.__name__}: {p} is not a UTF-8 text file ({exc.reason} at byte {exc.start})"
+            ) from None
+        except OSError as exc:
+            raise ConfigError(f"{cls.__name__}: cannot read {p}: {exc.strerror or exc}") from None
         return cls.from_json(text) if p.suffix == ".json" else cls.from_yaml(text)
 
 

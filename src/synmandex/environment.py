@@ -96,6 +96,41 @@ def torch_device() -> TorchDevice:
     )
 
 
+def check_torch_device(name: str) -> str:
+    """``name`` when torch can put tensors on that device here, else a :class:`ConfigError`.
+
+    Checked before any work, so ``--device cuda:7`` on a machine without CUDA (or with fewer
+    GPUs) is one clear error instead of a traceback from deep inside a kernel.
+
+    Raises:
+        ConfigError: not a torch device string, CUDA not available, a CUDA index out of range,
+            or another device type torch cannot allocate on.
+    """
+    import torch
+
+    from synmandex.errors import ConfigError
+
+    try:
+        dev = torch.device(name)
+    except (RuntimeError, TypeError) as exc:
+        raise ConfigError(f"device {name!r} is not a torch device (cpu, cuda, cuda:N, ...): {exc}") from None
+    if dev.type == "cuda":
+        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if n == 0:
+            build = f"CUDA {torch.version.cuda}" if torch.version.cuda else "a build without CUDA"
+            raise ConfigError(
+                f"device {name!r}: CUDA is not available here (torch {torch.__version__}, {build}); use cpu"
+            )
+        if dev.index is not None and dev.index >= n:
+            raise ConfigError(f"device {name!r}: this machine has {n} CUDA device(s), cuda:0 to cuda:{n - 1}")
+    elif dev.type != "cpu":
+        try:
+            torch.empty(0, device=dev)
+        except (RuntimeError, AssertionError) as exc:
+            raise ConfigError(f"device {name!r} cannot be used here: {exc}") from None
+    return name
+
+
 def probe_render_backend(backend: RenderBackend, timeout_s: float = 60.0) -> str | None:
     """Render a small MuJoCo scene offscreen with ``MUJOCO_GL=backend`` in a subprocess.
 

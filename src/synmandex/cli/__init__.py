@@ -1,8 +1,9 @@
 """The ``synmandex`` command line. The only place that parses arguments or prints.
 
 Each command group lives in its own module and is registered in :func:`build_app`.
-Errors derived from :class:`~synmandex.errors.SynmandexError` are printed as one line
-(``error: ...``) with exit status 2, never as a traceback.
+Errors derived from :class:`~synmandex.errors.SynmandexError`, and ``OSError`` (paths that
+cannot be created or written), are printed as one line (``error: ...``) with exit status 2,
+never as a traceback.
 """
 
 from __future__ import annotations
@@ -71,7 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     """Console-script entry point; returns the exit status.
 
     Usage errors exit with status 2 (click's convention); a :class:`SynmandexError` prints
-    ``error: <message>`` to stderr and also exits with status 2. The allocator is set up for
+    ``error: <message>`` to stderr and also exits with status 2, and so does an ``OSError``
+    (a path that cannot be created or written: under a file, on a read-only or pseudo file
+    system, a missing parent folder; its message names the path). The allocator is set up for
     large tensors first (:func:`synmandex.allocator.configure_allocator`).
     """
     from synmandex.allocator import configure_allocator
@@ -81,6 +84,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         app(args=argv, prog_name="synmandex")
     except SynmandexError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        return 2
+    except OSError as exc:  # an output path that cannot be created, a full disk, /proc, ...
         typer.echo(f"error: {exc}", err=True)
         return 2
     except SystemExit as exc:

@@ -81,7 +81,7 @@ def register(app: typer.Typer) -> None:
 
         check_choice("mode", mode, list(MODES))
         check_choice("prior", prior, list(PRIORS))
-        base = GenerateConfig.from_yaml(config.read_text()) if config is not None else GenerateConfig()
+        base = GenerateConfig.load(config) if config is not None else GenerateConfig()
         arm = base.arm if base.arm is not None and base.arm.layout.name == mode else None
         cfg = dataclasses.replace(base, mode=mode, hand=hand, seeds=seeds, prior=prior, seed=seed, arm=arm)  # type: ignore[arg-type]
         if sim_preset is not None:

@@ -40,6 +40,7 @@ def optimize_cmd(
     import torch
     from rich.progress import Progress
 
+    from synmandex.environment import check_torch_device
     from synmandex.errors import ConfigError, check_choice
     from synmandex.grasp.config import GraspConfig
     from synmandex.grasp.evaluate import evaluate_grasps
@@ -51,6 +52,7 @@ def optimize_cmd(
     from synmandex.objects import prepare
 
     check_choice("initialiser", init, ["random"])
+    check_torch_device(device)
     t0 = time.perf_counter()
     cfg = GraspConfig(seed=seed)
     if iterations is not None:

@@ -80,6 +80,7 @@ def _add_train_commands(prior: typer.Typer) -> None:
         other data or settings is an error unless --overwrite.
         JSON keys: n_vectors, n_objects, labels, steps, final_loss, seconds, data_hash, out.
         """
+        from synmandex.environment import check_torch_device
         from synmandex.errors import ShapeError
         from synmandex.human.prior.dataset import load_training_data
         from synmandex.human.prior.ddpm import ScheduleConfig
@@ -97,6 +98,7 @@ def _add_train_commands(prior: typer.Typer) -> None:
             raise ShapeError(f"--point-dims must be comma-separated integers, got {point_dims!r}") from exc
         if steps < 0 or epochs <= 0:
             raise ShapeError(f"--steps must be >= 0 and --epochs > 0, got {steps} and {epochs}")
+        check_torch_device(device)
         t_load = time.perf_counter()
         prior_data = load_training_data(data, cache_dir=cache_dir)
         load_s = time.perf_counter() - t_load
@@ -210,7 +212,9 @@ def _add_sample_commands(prior: typer.Typer) -> None:
             raise ShapeError(
                 f"need -n >= 1, --steps >= 1, --project-steps >= 0; got {n}, {steps}, {project_steps}"
             )
-        model = load_checkpoint(_checkpoint(checkpoint), device=device)
+        from synmandex.environment import check_torch_device
+
+        model = load_checkpoint(_checkpoint(checkpoint), device=check_torch_device(device))
         t0 = time.perf_counter()
         obj = prepare(obj_name, cache_dir=cache_dir)
         prep_s = time.perf_counter() - t0
