@@ -145,7 +145,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_report_json_rates_per_object_and_overall(run: Path) -> None:
     rep = report_json(open_dataset(run), seconds=10.0, cpu_seconds=13.0)
     old_keys = {"funnel", "per_object", "overall", "mode", "prior", "hands", "seconds", "config"}
-    assert set(rep) == old_keys | {"admission", "cost"}
+    assert set(rep) == old_keys | {"admission", "cost", "generator"}
     assert {"funnel", "failures", "metrics", "seconds"} <= set(rep["per_object"]["mug"])
     mug = rep["per_object"]["mug"]
     assert mug["admission"]["counts"] == COUNTS
