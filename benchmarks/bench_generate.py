@@ -74,6 +74,7 @@ def main() -> None:
     ap.add_argument("--mode", default="bimanual")
     ap.add_argument("--classes", type=int, default=25)
     ap.add_argument("--priors", default="human,random,retarget-only")
+    ap.add_argument("--checkpoint", default=None, help="a prior checkpoint instead of the shipped one")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("bench_out/generate"))
     args = ap.parse_args()
@@ -85,6 +86,10 @@ def main() -> None:
     out: dict[str, Any] = {"machine": machine(), "objects": objects, "seeds": args.seeds, "mode": args.mode}
     for prior in args.priors.split(","):
         cfg = GenerateConfig(mode=args.mode, prior=prior, seeds=args.seeds)  # type: ignore[arg-type]
+        if args.checkpoint is not None:
+            cfg = dataclasses.replace(
+                cfg, proposals=dataclasses.replace(cfg.proposals, checkpoint=args.checkpoint)
+            )
         if args.iterations is not None:
             g = cfg.grasp
             opt = dataclasses.replace(g.optimizer, iterations=args.iterations)
