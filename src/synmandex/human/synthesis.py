@@ -33,8 +33,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -43,7 +45,9 @@ from synmandex._io import atomic_write
 from synmandex.config import Config, require_in_range, require_positive
 from synmandex.errors import DatasetError, ShapeError
 from synmandex.geometry import matrix_to_rot6d
+from synmandex.human import anthropometry as anth
 from synmandex.human.hand_model import HumanHand, HumanHandFK
+from synmandex.human.posture import PosturePrior, default_posture_prior
 from synmandex.human.skin import capsule_sdf, capsule_surface_points
 from synmandex.human.taxonomy import (
     DOF_GROUPS,
@@ -51,7 +55,9 @@ from synmandex.human.taxonomy import (
     FREE_MARGIN_M,
     FREE_ROLES,
     GRASP_TYPES,
+    MIN_OPPOSITION,
     TYPE_NAMES,
+    GraspType,
     choose_types,
     grasp_type,
 )
@@ -61,9 +67,12 @@ __all__ = [
     "CONTACT_NAMES",
     "HumanGraspSet",
     "SynthConfig",
+    "contact_rule",
     "load_grasp_set",
     "save_grasp_set",
     "synthesize_grasps",
+    "table_frame",
+    "thumb_opposition",
     "to_prior_data",
 ]
 
@@ -86,13 +95,33 @@ class SynthConfig(Config):
         close_tol_m: penetration at which a digit stops closing (and the approach stops).
         contact_m: a digit or the palm touches when its skin is within this of the surface.
         close_levels: levels of the per-digit closing ladder; ``bisect_steps`` refinements.
+        close_beyond: path parameter at which a non-free digit stops closing without contact
+            (1 = the type's closed target, 2 = as far again along the synergy, clamped).
+        require_opposition: reject grasps below their type's ``MIN_OPPOSITION``.
+        posture: use of the posture prior (:mod:`synmandex.human.posture`): ``"rank"`` keeps,
+            of the candidates that pass every check, the ones with the lowest Mahalanobis
+            distance (the most human-like finger postures) instead of the first drawn;
+            ``"reject"`` also drops every grasp outside its ``posture_level`` region (few
+            synthesised grasps are inside it: the real frames are free hand motion, not
+            grasps; BENCHMARKS.md); ``"off"`` ignores it.
+        posture_path: posture prior JSON ('' = the shipped one, or the limits fallback).
+        table: ``"stable"``: the object rests on a table in its most probable stable pose
+            (``obj.stable_poses[0]``); ``"frame"``: upright as its frame has it (z up), the
+            table at its lowest point. Grasps are stored in the object frame either way.
+        min_wrap_flex_deg: least MCP + PIP + DIP flexion of a wrap type's finger in contact.
+        wrap_roll_deg: roll of the hand about the approach normal for diameter wraps, away from
+            fingers straight across the part's long axis (positive: toward the thumb for a
+            right hand; mirrored for a left one), so the part lies obliquely across the palm.
+        forearm_m, wrist_clear_m: the wrist and a point ``forearm_m`` behind it (-x of the
+            wrist) must be ``wrist_clear_m`` above the table (the arm comes from above or the
+            side), at the grasp and the pre-grasp.
         backoff_m: pre-grasp back-off along the approach (0.2 s at 0.25 m/s).
         pre_close: pre-grasp joints = start + pre_close (grasp - start), start = the digit path start.
         shape_scale_std: std of the log hand size drawn per grasp (other shape terms zero).
         seed: generator seed.
     """
 
-    oversample: int = 3
+    oversample: int = 4
     rounds: int = 2
     types: tuple[str, ...] = ()
     bimanual_fraction: float = 0.25
@@ -100,7 +129,17 @@ class SynthConfig(Config):
     close_tol_m: float = 0.0012
     contact_m: float = 0.004
     close_levels: int = 11
-    bisect_steps: int = 3
+    bisect_steps: int = 4
+    close_beyond: float = 2.0
+    require_opposition: bool = True
+    posture: Literal["rank", "reject", "off"] = "rank"
+    posture_level: float = 0.95
+    posture_path: str = ""
+    table: Literal["stable", "frame"] = "stable"
+    min_wrap_flex_deg: float = 45.0
+    wrap_roll_deg: float = 0.0
+    forearm_m: float = 0.15
+    wrist_clear_m: float = 0.02
     backoff_m: float = 0.05
     pre_close: float = 0.3
     shape_scale_std: float = 0.06
@@ -116,6 +155,9 @@ class SynthConfig(Config):
         require_positive("close_tol_m", self.close_tol_m)
         require_positive("contact_m", self.contact_m)
         require_positive("close_levels", self.close_levels)
+        require_in_range("close_beyond", self.close_beyond, 1.0, 3.0)
+        require_in_range("posture_level", self.posture_level, 0.5, 0.9999)
+        require_positive("forearm_m", self.forearm_m)
         require_positive("backoff_m", self.backoff_m)
         require_in_range("pre_close", self.pre_close, 0.0, 1.0)
         require_in_range("shape_scale_std", self.shape_scale_std, 0.0, 0.3)
@@ -189,6 +231,9 @@ def _wrist_frames(n: torch.Tensor, x_hint: torch.Tensor) -> torch.Tensor:
     return torch.stack([x, y, z], dim=-1)  # columns (B, 3, 3)
 
 
+_DOF_IDX = {n: i for i, n in enumerate(anth.DOF_NAMES)}
+#: Capsule index of the thumb's distal phalanx (``HumanHand.capsule_names``).
+THUMB_DISTAL = 2
 AXIS_SAMPLES = 9  # spheres per capsule axis for the penetration and contact tests
 
 
@@ -223,12 +268,29 @@ def _sdf(obj: PreparedObject, p: torch.Tensor) -> torch.Tensor:
     return obj.sdf.query(p).sdf
 
 
-def _scene_sdf(obj: PreparedObject, p: torch.Tensor) -> torch.Tensor:
-    """Distance to the object or the table under it (the plane z = lowest mesh point), (B, P).
+def table_frame(obj: PreparedObject, mode: str = "stable") -> tuple[torch.Tensor, float]:
+    """The table under the object, in the object frame: unit ``up`` (3,) and offset ``h0`` such
+    that a point's height above the table is ``p . up + h0``.
 
-    The object stands as its frame has it (z up) on a table; the hand may touch neither."""
-    z_table = float(obj.mesh.bounds[0][2])
-    return torch.minimum(obj.sdf.query(p).sdf, p[..., 2] - z_table)
+    ``"stable"``: the object rests in ``obj.stable_poses[0]`` (``up = R^T e_z``, ``h0 = t_z`` of
+    ``T_table_object``); ``"frame"`` (or no stable pose): z up, the table at the lowest mesh point.
+    """
+    if mode == "stable" and obj.stable_poses:
+        T = np.asarray(obj.stable_poses[0].T_table_object, dtype=np.float64)
+        up = T[2, :3]  # (R^T e_z) = third row of R
+        verts = np.asarray(obj.mesh.vertices, dtype=np.float64)
+        h0 = -float((verts @ up).min())  # the lowest vertex touches the table
+        return torch.tensor(up / np.linalg.norm(up), dtype=torch.float32), h0
+    return torch.tensor([0.0, 0.0, 1.0]), -float(obj.mesh.bounds[0][2])
+
+
+Table = tuple[torch.Tensor, float]
+
+
+def _scene_sdf(obj: PreparedObject, table: Table, p: torch.Tensor) -> torch.Tensor:
+    """Distance to the object or the table under it, (B, P): the hand may touch neither."""
+    up, h0 = table
+    return torch.minimum(obj.sdf.query(p).sdf, p @ up.to(p.dtype) + h0)
 
 
 def _to_object(R: torch.Tensor, t: torch.Tensor, p_wrist: torch.Tensor) -> torch.Tensor:
@@ -260,6 +322,7 @@ def _place_and_close(
 ) -> dict[str, Any]:
     """Approach, close and check B candidates; returns per-candidate tensors and ``ok`` (B,)."""
     B = cand.p.shape[0]
+    table = table_frame(obj, cfg.table)
     types = [GRASP_TYPES[TYPE_NAMES[int(i)]] for i in cand.type_idx]
     q0 = torch.tensor(np.stack([t.preshape for t in types]), dtype=torch.float32)  # (B, D)
     q1 = torch.tensor(np.stack([t.closed for t in types]), dtype=torch.float32)  # (B, D)
@@ -272,13 +335,17 @@ def _place_and_close(
     kp0 = fk0.keypoints  # (B, 21, 3)
     palm_c = kp0[:, [0, 5, 9, 13, 17]].mean(1)  # (B, 3)
     tips = {"thumb": 4, "index": 8, "middle": 12, "ring": 16, "pinky": 20}
+    # Tip-anchored types aim the point where the active tips meet in the *closed* pose at the
+    # target (the ladder below then backs it off until the open hand fits around the object),
+    # so thumb and fingers converge on the object from opposite sides.
+    kp1 = hand.forward(q1, cand.shape).keypoints  # (B, 21, 3)
     anchors = []
     for b, t in enumerate(types):
         if t.anchor == "palm":
             anchors.append(palm_c[b])
         else:
             active = t.active if len(t.active) >= 2 else ("thumb", "index", "middle")
-            anchors.append(kp0[b, [tips[a] for a in active]].mean(0))
+            anchors.append(kp1[b, [tips[a] for a in active]].mean(0))
     anchor = torch.stack(anchors)  # (B, 3)
     d_lad = torch.arange(-0.03, 0.0801, 0.01, dtype=torch.float32)  # (Ld,) coarse ladder
     Ld = d_lad.shape[0]
@@ -287,7 +354,12 @@ def _place_and_close(
     # Palm-anchored types approach with the flat hand (the start of every digit's path) until
     # it touches; tip-anchored types with the pre-shaped hand (it must enclose the object).
     is_palm = torch.tensor([t.anchor == "palm" for t in types])  # (B,)
-    _, pts_flat = _skin_wrist(hand, torch.zeros_like(q0), cand.shape)
+    # The flat fingers with the thumb already in its pre-shape (abducted away from the palm's
+    # plane): the palm stops where the thumb still fits beside the object, so the thumb can
+    # close around it instead of being pinned flat against the surface by the palm.
+    q_app = torch.zeros_like(q0)  # (B, D)
+    q_app[:, list(DOF_GROUPS["thumb"])] = q0[:, list(DOF_GROUPS["thumb"])]
+    _, pts_flat = _skin_wrist(hand, q_app, cand.shape)
     pts_app = torch.where(is_palm[:, None, None], pts_flat, pts0)  # (B, P, 3)
 
     def approach_pen(d: torch.Tensor) -> torch.Tensor:
@@ -297,7 +369,7 @@ def _place_and_close(
         p_obj = _to_object(
             cand.R.repeat_interleave(M, 0), t_lad.reshape(-1, 3), pts_app.repeat_interleave(M, 0)
         )  # (B * M, P, 3)
-        return torch.relu(rad.repeat_interleave(M, 0) - _scene_sdf(obj, p_obj)).amax(-1).reshape(B, M)
+        return torch.relu(rad.repeat_interleave(M, 0) - _scene_sdf(obj, table, p_obj)).amax(-1).reshape(B, M)
 
     free = approach_pen(d_lad[None].expand(B, -1)) <= cfg.close_tol_m  # (B, Ld)
     first = torch.where(free.any(1), free.float().argmax(1), torch.full((B,), Ld - 1))  # (B,)
@@ -309,48 +381,79 @@ def _place_and_close(
     d = d_first + standoff  # (B,)
     t_wrist = t_base + d[:, None] * cand.n  # (B, 3)
 
-    # Per-digit closing ladder along the synergy, then bisection.
+    # Per-digit closing ladder along the synergy, then bisection. A digit the type does not
+    # leave free keeps closing past its target (the synergy extrapolated, clamped to the
+    # limits) until its skin touches: s in [-1, 2] instead of [-1, 1].
     delta = q1 - q0  # (B, D)
     digit_caps = [FINGER_GROUPS[g] for g in DOF_GROUPS]
     dof_mask = torch.zeros(5, q0.shape[1])
     for k, idx in enumerate(DOF_GROUPS.values()):
         dof_mask[k, list(idx)] = 1.0
+    digits = list(DOF_GROUPS)
+    free = torch.tensor([[d in t.free for d in digits] for t in types])  # (B, 5)
+    s_max = torch.where(free, torch.ones(()), torch.full((), cfg.close_beyond))  # (B, 5)
 
     def digit_pose(s: torch.Tensor) -> torch.Tensor:
-        """s (M, 5) per-digit path parameter in [-1, 1] -> (M, D) poses (M a multiple of B).
+        """s (M, 5) per-digit path parameter -> (M, D) poses (M a multiple of B).
 
         s < 0 opens the digit from the pre-shape toward the flat pose (s = -1), s > 0 closes it
-        along the synergy toward ``closed`` (s = 1)."""
+        along the synergy toward ``closed`` (s = 1) and beyond (s > 1, clamped to the limits)."""
         rep = s.shape[0] // B
         s_d = s @ dof_mask  # (M, D)
         q0r = q0.repeat(rep, 1)
         q = q0r + torch.relu(s_d) * delta.repeat(rep, 1) + torch.clamp(s_d, max=0.0) * q0r
         return torch.minimum(torch.maximum(q, lower), upper)
 
-    def digit_pen(s: torch.Tensor) -> torch.Tensor:
-        """s (M, 5) path parameters for candidates repeated M / B times -> (M, 5) penetration."""
-        rep = s.shape[0] // B
-        q = digit_pose(s)
+    def digit_pen(q: torch.Tensor) -> torch.Tensor:
+        """(M, D) poses for candidates repeated M / B times -> (M, 5) penetration per digit."""
+        rep = q.shape[0] // B
         _, pts = _skin_wrist(hand, q, cand.shape.repeat(rep, 1))
-        dist = _scene_sdf(obj, _to_object(cand.R.repeat(rep, 1, 1), t_wrist.repeat(rep, 1), pts))  # (M, P)
+        dist = _scene_sdf(
+            obj, table, _to_object(cand.R.repeat(rep, 1, 1), t_wrist.repeat(rep, 1), pts)
+        )  # (M, P)
         per_cap = torch.relu(rad.repeat(rep, 1) - dist).reshape(dist.shape[0], n_caps, -1).amax(-1)  # (M, C)
         return torch.stack([per_cap[:, list(c)].amax(-1) for c in digit_caps], dim=-1)  # (M, 5)
 
-    L = cfg.close_levels
-    levels = torch.linspace(-1.0, 1.0, L)  # (L,) from flat to closed
-    s_all = levels.repeat_interleave(B)[:, None].expand(-1, 5)  # (L * B, 5), level-major
-    pen_l = digit_pen(s_all).reshape(L, B, 5) <= cfg.close_tol_m  # (L, B, 5)
-    ok_prefix = torch.cumprod(pen_l.int(), dim=0).bool()  # (L, B, 5)
-    n_ok = ok_prefix.sum(0)  # (B, 5) levels passed
-    lo = levels[(n_ok - 1).clamp_min(0)]  # (B, 5); n_ok = 0: even flat penetrates (rejected)
-    hi = torch.where(n_ok < L, levels[n_ok.clamp_max(L - 1)], torch.ones(()))
-    for _ in range(cfg.bisect_steps):
-        mid = 0.5 * (lo + hi)
-        good = digit_pen(mid) <= cfg.close_tol_m  # (B, 5)
-        lo = torch.where(good, mid, lo)
-        hi = torch.where(good, hi, mid)
-    s = torch.where(n_ok >= L, torch.ones(()), lo)  # (B, 5)
+    def ladder(path: Any, s_lo: torch.Tensor, s_hi: torch.Tensor, L: int, n_bisect: int) -> torch.Tensor:
+        """Per digit, the last path parameter in [s_lo, s_hi] (B, 5) before it penetrates more
+        than ``close_tol_m``: ``close_levels`` levels, then ``bisect_steps`` bisections.
+        ``path`` maps (M, 5) parameters to (M, D) poses."""
+        u = torch.linspace(0.0, 1.0, L)  # (L,)
+        s_l = s_lo[None] + u[:, None, None] * (s_hi - s_lo)[None]  # (L, B, 5) level-major
+        pen_l = digit_pen(path(s_l.reshape(L * B, 5))).reshape(L, B, 5) <= cfg.close_tol_m
+        n_ok = torch.cumprod(pen_l.int(), dim=0).bool().sum(0)  # (B, 5) levels passed
+        idx = (n_ok - 1).clamp_min(0)
+        lo = torch.gather(s_l, 0, idx[None]).squeeze(0)  # n_ok = 0: even the start penetrates
+        hi = torch.where(n_ok < L, torch.gather(s_l, 0, n_ok.clamp_max(L - 1)[None]).squeeze(0), s_hi)
+        for _ in range(n_bisect):
+            mid = 0.5 * (lo + hi)
+            good = digit_pen(path(mid)) <= cfg.close_tol_m  # (B, 5)
+            lo = torch.where(good, mid, lo)
+            hi = torch.where(good, hi, mid)
+        return torch.where(n_ok >= L, s_hi, lo)  # (B, 5)
+
+    s_lo = torch.full((B, 5), -1.0)  # the approach pose: flat fingers; a palm type's thumb pre-shaped
+    s_lo[:, 0] = torch.where(is_palm, 0.0, -1.0)
+    s = ladder(digit_pose, s_lo, s_max, cfg.close_levels, cfg.bisect_steps)  # (B, 5)
     q = digit_pose(s)  # (B, D)
+
+    # Distal wrap (power types): with the proximal joint of each digit held where the digit
+    # stopped, its distal joints keep flexing (toward their upper limits) until they touch too.
+    wrap = torch.tensor([t.wrap_distal for t in types])[:, None] & ~free  # (B, 5)
+    distal = torch.zeros(5, q0.shape[1])
+    for k, digit in enumerate(digits):
+        joints = ("mcp_flex", "ip_flex") if digit == "thumb" else ("pip_flex", "dip_flex")
+        for nm in joints:
+            distal[k, hand.dof_names.index(f"{digit}_{nm}")] = 1.0
+    q_a = q
+
+    def distal_pose(s_d: torch.Tensor) -> torch.Tensor:
+        rep = s_d.shape[0] // B
+        qa = q_a.repeat(rep, 1)
+        return qa + (s_d @ distal) * (upper - qa)  # (M, D), inside the limits
+
+    s2 = ladder(distal_pose, torch.zeros(B, 5), wrap.float(), 5, 3)  # (B, 5); 0 where no wrap
+    q = distal_pose(s2)
 
     T = torch.eye(4).repeat(B, 1, 1)
     T[:, :3, :3] = cand.R
@@ -359,32 +462,48 @@ def _place_and_close(
     p_final = _to_object(cand.R, t_wrist, pts)  # (B, P, 3)
     dist = _sdf(obj, p_final) - rad  # (B, P) skin-to-object distance (contacts)
     penetration = torch.relu(-dist).amax(-1)  # (B,) into the object
-    into_table = torch.relu(rad - _scene_sdf(obj, p_final)).amax(-1)  # (B,) object or table
+    into_table = torch.relu(rad - _scene_sdf(obj, table, p_final)).amax(-1)  # (B,) object or table
     contacts = _group_min(dist, n_caps) <= cfg.contact_m  # (B, 6)
-    names = list(CONTACT_NAMES)
-    ok = into_table <= cfg.max_penetration_m
-    for b, t in enumerate(types):
-        c = contacts[b]
-        fingers = int(c[1:5].sum())
-        need = all(bool(c[names.index(a)]) for a in t.active)
-        need &= fingers >= t.min_fingers
-        if t.thumb_or_palm:
-            need &= bool(c[0] or c[5])
-        ok[b] &= need
+    kp = _to_object(cand.R, t_wrist, fk.keypoints)  # (B, 21, 3)
+    tip_contact = dist.reshape(B, n_caps, -1)[:, THUMB_DISTAL].amin(-1) <= cfg.contact_m  # (B,)
+    rules = [t.opposition for t in types]
+    opposition = thumb_opposition(obj, kp, contacts, rules, cand.n, tip_contact)  # (B,)
+    fails: dict[str, torch.Tensor] = {"penetration": into_table > cfg.max_penetration_m}
+    fails["contacts"] = torch.tensor(
+        [not contact_rule(t, c) for t, c in zip(types, contacts.tolist(), strict=True)]
+    )
+    # A wrap holds with curled fingers: a finger of a wrap type lying flat on a face (MCP + PIP
+    # + DIP under ``min_wrap_flex_deg``) is not closed onto the object.
+    flat = (q[:, _FINGER_FLEX].reshape(B, 4, 3).sum(-1) < math.radians(cfg.min_wrap_flex_deg)) & contacts[
+        :, 1:5
+    ]
+    is_wrap = torch.tensor([t.wrap_distal for t in types])
+    fails["flat_fingers"] = is_wrap & flat.any(1)
+    min_opp = torch.tensor([MIN_OPPOSITION[t.opposition] for t in types])
+    fails["opposition"] = (
+        (opposition < min_opp) if cfg.require_opposition else torch.zeros(B, dtype=torch.bool)
+    )
+    posture_d2 = cfg_posture(cfg).mahalanobis2(q.double()).float() if cfg.posture != "off" else torch.zeros(B)
+    fails["posture"] = torch.zeros(B, dtype=torch.bool)
+    if cfg.posture == "reject":
+        fails["posture"] = posture_d2 > cfg_posture(cfg).threshold(cfg.posture_level)
 
     # Pre-grasp: back off along the approach, open toward the pre-shape.
     q_start = torch.where((s @ dof_mask) >= 0, q0, torch.zeros_like(q0))  # start of each digit's path
     q_pre = q_start + cfg.pre_close * (q - q_start)
     t_pre = t_wrist + cfg.backoff_m * cand.n
     fk_pre, pts_pre = _skin_wrist(hand, q_pre, cand.shape)
-    pen_pre = torch.relu(rad - _scene_sdf(obj, _to_object(cand.R, t_pre, pts_pre))).amax(-1)
-    ok &= pen_pre <= cfg.max_penetration_m
+    pen_pre = torch.relu(rad - _scene_sdf(obj, table, _to_object(cand.R, t_pre, pts_pre))).amax(-1)
+    fails["pregrasp"] = pen_pre > cfg.max_penetration_m
+    # The arm comes from above or the side: wrist and a forearm point behind it above the table.
+    fails["arm"] = ~(_arm_clear(table, cand.R, t_wrist, cfg) & _arm_clear(table, cand.R, t_pre, cfg))
+    ok = ~torch.stack(list(fails.values())).any(0)  # (B,)
     T_pre = T.clone()
     T_pre[:, :3, 3] = t_pre
-    kp = _to_object(cand.R, t_wrist, fk.keypoints)
     kp_pre = _to_object(cand.R, t_pre, fk_pre.keypoints)
     return {
         "ok": ok,
+        "fails": fails,
         "T": T,
         "q": q,
         "kp": kp,
@@ -393,10 +512,107 @@ def _place_and_close(
         "kp_pre": kp_pre,
         "pen": penetration,
         "contacts": contacts,
+        "opposition": opposition,
+        "posture_d2": posture_d2,
         "caps_obj": hand.capsules(fk),
         "R": cand.R,
         "t": t_wrist,
     }
+
+
+_POSTURE: dict[str, PosturePrior] = {}
+
+
+def cfg_posture(cfg: SynthConfig) -> PosturePrior:
+    """The posture prior of ``cfg`` (loaded once per process)."""
+    key = cfg.posture_path or ""
+    if key not in _POSTURE:
+        _POSTURE[key] = default_posture_prior(cfg.posture_path or None)
+    return _POSTURE[key]
+
+
+def contact_rule(t: GraspType, c: list[bool]) -> bool:
+    """Whether contacts ``c`` (thumb, index, middle, ring, pinky, palm) satisfy type ``t``:
+    its active digits touch, at least ``min_fingers`` of the four fingers touch and, for
+    ``thumb_or_palm``, the thumb or the palm."""
+    names = list(CONTACT_NAMES)
+    ok = all(c[names.index(a)] for a in t.active) and sum(c[1:5]) >= t.min_fingers
+    if t.thumb_or_palm:
+        ok &= bool(c[0] or c[5])
+    return bool(ok)
+
+
+#: Keypoints of the fingertips.
+_TIPS = (8, 12, 16, 20)
+#: Pose columns of the MCP, PIP and DIP flexion of index, middle, ring and little finger.
+_FINGER_FLEX = [
+    i
+    for f in ("index", "middle", "ring", "pinky")
+    for j in ("mcp", "pip", "dip")
+    for i in [_DOF_IDX[f"{f}_{j}_flex"]]
+]
+
+
+def thumb_opposition(
+    obj: PreparedObject,
+    kp_object: torch.Tensor,
+    contacts: torch.Tensor,
+    rules: Sequence[str],
+    n_palm: torch.Tensor | None = None,
+    thumb_tip_contact: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """(B,) thumb opposition: ``-n_thumb . n_other`` of object surface normals.
+
+    ``n_thumb`` is the SDF gradient (outward normal of the nearest surface) at the thumb tip.
+    ``"pads"``: ``n_other`` is the normalised mean of the gradients at the tips of the fingers
+    in contact (1: the thumb pad pushes straight against the finger pads, antipodal; 0: at
+    right angles; -1: from the same side). ``"across"`` and ``"none"``: ``n_other`` is the
+    palm's approach normal ``n_palm`` (the outward normal the palm was put against; without it
+    the wrist's -z is used, from the keypoints: palm normal = -(wrist->index MCP x
+    wrist->pinky MCP) orientation-free, so pass ``n_palm`` when it is known); a thumb lying
+    beside the palm on the same face gives -1, one pressing from the far side 1. -1 where the
+    thumb (or, for ``"pads"``, every finger) is off the object.
+
+    Args:
+        obj: the prepared object.
+        kp_object: (B, 21, 3) keypoints, object frame.
+        contacts: (B, 6) bool, ``CONTACT_NAMES``.
+        rules: B opposition rules (``GraspType.opposition``).
+        n_palm: (B, 3) outward surface normal under the palm (the approach normal).
+        thumb_tip_contact: (B,) bool, the thumb's distal phalanx touches; without it the
+            thumb's contact group (``contacts[:, 0]``) is used.
+    """
+    B = kp_object.shape[0]
+    tips = kp_object[:, list(_TIPS)]  # (B, 4, 3)
+    pts = torch.cat([kp_object[:, 4:5], tips], dim=1)  # (B, 5, 3)
+    g = obj.sdf.query(pts).grad  # (B, 5, 3)
+    g = g / g.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    w = contacts[:, 1:5].float()  # (B, 4)
+    n_f = (g[:, 1:] * w[..., None]).sum(1)  # (B, 3)
+    if n_palm is None:
+        a = kp_object[:, 5] - kp_object[:, 0]
+        b = kp_object[:, 17] - kp_object[:, 0]
+        n_palm = torch.linalg.cross(a, b)  # (B, 3); sign fixed below by the palm's side
+        palm_c = kp_object[:, [0, 5, 9, 13, 17]].mean(1)
+        g_p = obj.sdf.query(palm_c[:, None]).grad[:, 0]
+        n_palm = torch.where(((n_palm * g_p).sum(-1) < 0)[:, None], -n_palm, n_palm)
+    pads = torch.tensor([r == "pads" for r in rules])  # (B,)
+    n_o = torch.where(pads[:, None], n_f, n_palm.to(n_f.dtype))
+    n_o = n_o / n_o.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    opp = -(g[:, 0] * n_o).sum(-1)  # (B,)
+    thumb = contacts[:, 0] if thumb_tip_contact is None else thumb_tip_contact
+    valid = thumb & ((w.sum(1) > 0) | ~pads)
+    return torch.where(valid, opp, torch.full((B,), -1.0))
+
+
+def _arm_clear(table: Table, R: torch.Tensor, t: torch.Tensor, cfg: SynthConfig) -> torch.Tensor:
+    """(B,) True where the wrist and a point ``forearm_m`` behind it (along -x of the wrist) lie
+    at least ``wrist_clear_m`` above the table: the arm comes from above or the side."""
+    up, h0 = table
+    elbow = t - cfg.forearm_m * R[:, :, 0]  # (B, 3)
+    h_w = t @ up + h0
+    h_e = elbow @ up + h0
+    return (h_w >= cfg.wrist_clear_m) & (h_e >= cfg.wrist_clear_m)
 
 
 # ---------------------------------------------------------------------------------------
@@ -453,20 +669,33 @@ def _targets(obj: PreparedObject, types: tuple[str, ...]) -> list[tuple[Function
     return out
 
 
+_WRAP_TYPES = ("large_diameter", "small_diameter")
+_AXIS_TYPES = ("large_diameter", "small_diameter", "hook", "lateral_pinch")
+
+
 def _point_mask(
-    obj: PreparedObject, part: FunctionalPart, approach: str, extra: np.ndarray | None = None
+    obj: PreparedObject,
+    part: FunctionalPart,
+    tname: str,
+    up: np.ndarray,
+    extra: np.ndarray | None = None,
 ) -> np.ndarray:
+    """(P,) surface samples a candidate of type ``tname`` on ``part`` may target: inside the
+    part's box, a normal that suits the approach relative to the table's ``up`` (never from
+    below: ``n . up > -0.3``; ``top``: > 0.6; ``side``: |n . axis| < 0.7 with ``axis`` the part's
+    long axis for wraps and hooks, else ``up``), clear of free parts."""
     pts = obj.surface_points.numpy().astype(np.float64)
     nrm = obj.surface_normals.numpy().astype(np.float64)
     he = np.asarray(part.half_extents) + 0.005
     inside = (np.abs(pts - np.asarray(part.origin)) <= he).all(axis=1)
-    nz = nrm[:, 2]
+    approach = GRASP_TYPES[tname].approach
+    nz = nrm @ up
+    ok_n = nz > -0.3
     if approach == "side":
-        ok_n = np.abs(nz) < 0.7
+        axis = _part_long_axis(part) if tname in _AXIS_TYPES else None
+        ok_n &= np.abs(nrm @ (axis if axis is not None else up)) < 0.7
     elif approach == "top":
-        ok_n = nz > 0.6
-    else:
-        ok_n = nz > -0.3
+        ok_n &= nz > 0.6
     if part.role == "handle":
         ok_n &= nrm @ np.asarray(part.direction) > 0.0
     mask = inside & ok_n & _free_mask(obj, pts)
@@ -486,7 +715,8 @@ def _draw_candidates(
     """``count`` candidates drawn uniformly over the ``(part, type, point mask)`` specs."""
     pts = obj.surface_points
     nrm = obj.surface_normals
-    masks = [_point_mask(obj, p, GRASP_TYPES[t].approach, extra) for p, t, extra in specs]
+    up = table_frame(obj, cfg.table)[0].double().numpy()
+    masks = [_point_mask(obj, p, t, up, extra) for p, t, extra in specs]
     usable = [i for i, m in enumerate(masks) if m.any()]
     if not usable or count <= 0:
         return None
@@ -504,11 +734,13 @@ def _draw_candidates(
         axis = _part_long_axis(part)
         n_b = nrm[i].double().numpy()
         ang = float(u[b, 1]) * 2 * np.pi
-        if axis is not None and tname in ("large_diameter", "small_diameter", "hook", "lateral_pinch"):
+        if axis is not None and tname in _AXIS_TYPES:
             h = np.cross(axis, n_b)
             if np.linalg.norm(h) > 0.3:
                 h = h / np.linalg.norm(h) * (1.0 if u[b, 1] < 0.5 else -1.0)
                 ang = (float(u[b, 1]) % 0.5 - 0.25) * np.radians(60.0)  # +-15 deg roll
+                if tname in _WRAP_TYPES:  # the part lies obliquely across the palm
+                    ang += np.radians(cfg.wrap_roll_deg) * (1.0 if hand.side == "right" else -1.0)
                 t1 = h
                 t2 = np.cross(n_b, t1)
                 x_hint.append(np.cos(ang) * t1 + np.sin(ang) * t2)
@@ -519,7 +751,10 @@ def _draw_candidates(
         x_hint.append(np.cos(ang) * t1 + np.sin(ang) * t2)
     ii = torch.tensor(idx)
     n = nrm[ii].float()
-    R = _wrist_frames(n, torch.tensor(np.stack(x_hint), dtype=torch.float32))
+    xh = np.stack(x_hint)  # (B, 3)
+    flip = xh @ up > 0.3  # fingers pointing up put the forearm under the table: turn the hand
+    xh[flip] *= -1.0
+    R = _wrist_frames(n, torch.tensor(xh, dtype=torch.float32))
     shape = torch.zeros(count, hand.num_shape)
     shape[:, 0] = cfg.shape_scale_std * torch.randn(count, generator=gen)
     return _Candidates(torch.tensor(type_idx), pts[ii].float(), n, R, shape, parts)
@@ -602,7 +837,7 @@ def synthesize_grasps(obj: PreparedObject, n_grasps: int, config: SynthConfig | 
         if cand is None:
             break
         res = _place_and_close(right, obj, cand, cfg)
-        for b in torch.nonzero(res["ok"]).flatten().tolist()[:missing]:
+        for b in _keep(res, res["ok"], missing, cfg):
             rows.append(_row(res, b, cand, "single", "right", "none", -1))
     if bim is not None and n_bi > 0:
         pattern, spec_r, spec_l = bim
@@ -613,7 +848,7 @@ def synthesize_grasps(obj: PreparedObject, n_grasps: int, config: SynthConfig | 
             r_r = _place_and_close(right, obj, c_r, cfg)
             r_l = _place_and_close(left, obj, c_l, cfg)
             clear = _hands_apart(right, r_r, r_l)
-            both = torch.nonzero(r_r["ok"] & r_l["ok"] & clear).flatten().tolist()[:n_bi]
+            both = _keep(r_r, r_l["ok"] & r_r["ok"] & clear, n_bi, cfg, r_l)
             roles = {"two_hand_wrap": ("wrap", "wrap"), "two_hand_support": ("support", "support")}
             role_r, role_l = roles.get(pattern, ("hold", "stabilise"))
             for b in both:
@@ -621,6 +856,18 @@ def synthesize_grasps(obj: PreparedObject, n_grasps: int, config: SynthConfig | 
                 rows.append(_row(r_r, b, c_r, pattern, "right", role_r, i + 1))
                 rows.append(_row(r_l, b, c_l, pattern, "left", role_l, i))
     return _assemble(obj.name, rows, right)
+
+
+def _keep(
+    res: dict[str, Any], ok: torch.Tensor, k: int, cfg: SynthConfig, other: dict[str, Any] | None = None
+) -> list[int]:
+    """Up to ``k`` accepted candidates: in draw order, or (``posture="rank"``) the ``k`` with the
+    lowest posture-prior Mahalanobis distance (both hands' summed for a pair), in draw order."""
+    idx = torch.nonzero(ok).flatten()
+    if cfg.posture == "rank" and len(idx) > k:
+        d2 = res["posture_d2"] + (other["posture_d2"] if other is not None else 0.0)
+        idx = idx[torch.argsort(d2[idx], stable=True)[:k]].sort().values
+    return [int(i) for i in idx[:k]]
 
 
 def _hands_apart(right: HumanHand, r_r: dict[str, Any], r_l: dict[str, Any]) -> torch.Tensor:

@@ -22,6 +22,7 @@ __all__ = [
     "BIMANUAL_PATTERNS",
     "FINGER_GROUPS",
     "GRASP_TYPES",
+    "MIN_OPPOSITION",
     "TYPE_NAMES",
     "GraspType",
     "choose_types",
@@ -30,6 +31,13 @@ __all__ = [
 
 Anchor = Literal["palm", "tips"]
 Approach = Literal["side", "top", "any"]
+Opposition = Literal["pads", "across", "none"]
+#: Least thumb opposition (:func:`~synmandex.human.synthesis.thumb_opposition`) a grasp of each
+#: opposition rule must reach: the thumb's contact normal at least 120 degrees from the
+#: fingers' (pads); at least 60 degrees from the palm's approach normal (across: the thumb
+#: presses from another side than the palm, not lying beside it).
+MIN_OPPOSITION: dict[str, float] = {"pads": 0.5, "across": -0.5, "none": -1.0}
+_TUCKED = ("ring", "pinky")
 
 #: Contact groups: the five digits and the palm (index into ``HumanHand.capsule_names``).
 FINGER_GROUPS: dict[str, tuple[int, ...]] = {
@@ -92,6 +100,15 @@ class GraspType:
         active: digits that must touch the object (besides ``min_fingers``).
         min_fingers: at least this many of index..pinky in contact.
         thumb_or_palm: the thumb or the palm must touch as well (wrap types).
+        free: digits the type leaves off the object (tucked or extended): they close to their
+            target and stop there; every other digit closes until its skin touches the object
+            (past its target, along the synergy, up to the joint limits).
+        opposition: ``"pads"``: the thumb tip faces the active fingertips across the object
+            (pinch, tripod, sphere and disk types); ``"across"``: the thumb lies across the
+            object from the fingers (wraps); ``"none"``: no rule (hook, lateral pinch). See
+            :func:`~synmandex.human.synthesis.thumb_opposition`.
+        wrap_distal: after the whole digit stops, its distal joints keep closing until they
+            touch as well (power types: the phalanges wrap the object one after another).
     """
 
     name: str
@@ -104,6 +121,9 @@ class GraspType:
     active: tuple[str, ...]
     min_fingers: int
     thumb_or_palm: bool
+    free: tuple[str, ...] = ()
+    opposition: Opposition = "none"
+    wrap_distal: bool = False
 
 
 _TUCK = (75.0, 95.0, 60.0)  # fingers out of the way in precision grasps
@@ -121,55 +141,55 @@ GRASP_TYPES: dict[str, GraspType] = {
             "large_diameter", "power",
             _pose((0, 55, 20, 0, 0, 0), all_fingers=(10, 10, 5)),
             _pose((35, 50, 40, 50, 0, 60), all_fingers=(90, 105, 80), cmc=(10, 20)),
-            "palm", 0.0, "side", (), 2, True,
+            "palm", 0.0, "side", (), 3, True, (), "across", True,
         ),
         GraspType(
             "small_diameter", "power",
             _pose((10, 50, 25, 10, 0, 10), all_fingers=(25, 35, 15)),
             _pose((40, 45, 40, 55, 0, 70), all_fingers=(95, 110, 85), cmc=(12, 22)),
-            "palm", 0.0, "side", (), 2, True,
+            "palm", 0.0, "side", (), 3, True, (), "across", True,
         ),
         GraspType(
             "power_sphere", "power",
             _pose((0, 65, 30, 0, 0, 0), all_fingers=(15, 15, 5), abd=_SPREAD),
             _pose((30, 60, 40, 45, 0, 55), all_fingers=(85, 95, 70), abd=_SPREAD, cmc=(12, 22)),
-            "palm", 0.0, "any", (), 2, True,
+            "palm", 0.0, "any", (), 3, True, (), "across", True,
         ),
         GraspType(
             "precision_sphere", "precision",
             _pose(_THUMB_OPEN, all_fingers=(10, 10, 5), abd=_SPREAD),
             _pose(_OPPOSE, all_fingers=(65, 45, 25), abd=_SPREAD),
-            "tips", 0.0, "any", ("thumb",), 2, False,
+            "tips", 0.0, "any", ("thumb",), 2, False, (), "pads",
         ),
         GraspType(
             "precision_disk", "precision",
             _pose(_THUMB_OPEN, all_fingers=(5, 10, 5), abd=(20, 0, -15, -30)),
             _pose(_OPPOSE, all_fingers=(65, 45, 25), abd=(20, 0, -15, -30)),
-            "tips", 0.0, "top", ("thumb",), 2, False,
+            "tips", 0.0, "top", ("thumb",), 2, False, (), "pads",
         ),
         GraspType(
             "tripod", "precision",
             _pose(_THUMB_OPEN, {"index": (20, 20, 10), "middle": (20, 20, 10)}, _TUCK),
             _pose(_PINCH, {"index": (55, 45, 25), "middle": (55, 45, 25)}, _TUCK),
-            "tips", 0.0, "any", ("thumb", "index", "middle"), 2, False,
+            "tips", 0.0, "any", ("thumb", "index", "middle"), 2, False, _TUCKED, "pads",
         ),
         GraspType(
             "palmar_pinch", "precision",
             _pose(_THUMB_OPEN, {"index": (20, 15, 10)}, _TUCK),
             _pose(_PINCH, {"index": (55, 45, 25)}, _TUCK),
-            "tips", 0.0, "any", ("thumb", "index"), 1, False,
+            "tips", 0.0, "any", ("thumb", "index"), 1, False, ("middle", *_TUCKED), "pads",
         ),
         GraspType(
             "lateral_pinch", "intermediate",
             _pose((-15, 5, 0, 0, 0, 0), {"index": (45, 60, 30)}, (80, 100, 70)),
             _pose((40, 10, 15, 50, 0, 70), {"index": (70, 95, 60)}, (80, 100, 70)),
-            "tips", 0.0, "side", ("thumb", "index"), 1, False,
+            "tips", 0.0, "side", ("thumb", "index"), 1, False, ("middle", *_TUCKED),
         ),
         GraspType(
             "hook", "power",
             _pose((-20, 0, -10, 0, 0, 0), all_fingers=(0, 20, 10)),
             _pose((-20, 0, -10, 0, 0, 0), all_fingers=(35, 105, 85)),
-            "palm", 0.005, "side", (), 2, False,
+            "palm", 0.005, "side", (), 2, False, ("thumb",), "none", True,
         ),
     ]
 }  # fmt: skip
