@@ -17,7 +17,9 @@ Measures per object (hand rows of the grasps returned):
   fingers in contact; ``free_finger_straight_frac``: non-free fingers (per type) neither in
   flexed (MCP + PIP + DIP < 45 degrees) with its tip more than 15 mm from the surface: "a
   finger straight in the air";
-- ``opposition_ok_frac`` per rule: ``thumb_opposition`` at least ``MIN_OPPOSITION``;
+- ``opposition_ok_frac`` per rule: ``thumb_opposition`` (thumb tip in contact; ``across``
+  against the palm's approach normal, -z of the wrist) at least ``MIN_OPPOSITION``, the
+  synthesiser's own rule re-measured from the stored records;
 - ``posture_in95_frac``: poses inside the posture prior's 95 % region.
 """
 
@@ -36,6 +38,7 @@ from synmandex.human.hand_model import HumanHand
 from synmandex.human.posture import default_posture_prior
 from synmandex.human.synthesis import (
     CONTACT_NAMES,
+    THUMB_DISTAL,
     HumanGraspSet,
     SynthConfig,
     load_grasp_set,
@@ -59,6 +62,7 @@ def measure(g: HumanGraspSet, obj: PreparedObject) -> dict[str, object]:
     up, h0 = table_frame(obj)
     pen = np.zeros(n)
     below = np.zeros(n)
+    tip = np.zeros(n, dtype=bool)  # the thumb's distal phalanx within 4 mm (capsule axis bound)
     for side in ("right", "left"):
         rows = [i for i, s in enumerate(g.side) if s == side]
         if not rows:
@@ -70,11 +74,18 @@ def measure(g: HumanGraspSet, obj: PreparedObject) -> dict[str, object]:
             )
             if store:
                 pen[rows] = hand.penetration(fk, lambda p: obj.sdf.query(p).sdf).numpy()
+                caps = hand.capsules(fk)
+                a, b, r = caps.a[:, THUMB_DISTAL], caps.b[:, THUMB_DISTAL], caps.radius[:, THUMB_DISTAL]
+                c = a[:, None] + torch.linspace(0, 1, 9)[None, :, None] * (b - a)[:, None]  # (B, 9, 3)
+                tip[rows] = (obj.sdf.query(c).sdf.amin(-1) - r <= 0.004).numpy()
             pts, _ = hand.skin_points(fk)
             h = (pts @ up + h0).amin(-1).numpy()  # (B,) lowest skin point above the table
             below[rows] = np.maximum(below[rows], np.maximum(0.0, -h))
     rules = [GRASP_TYPES[t].opposition for t in g.grasp_type]
-    opp = thumb_opposition(obj, torch.as_tensor(g.keypoints), torch.as_tensor(g.contacts), rules).numpy()
+    n_palm = -torch.as_tensor(g.T_object_wrist[:, :3, 2])  # the palm faces -n: n = -z of the wrist
+    opp = thumb_opposition(
+        obj, torch.as_tensor(g.keypoints), torch.as_tensor(g.contacts), rules, n_palm, torch.as_tensor(tip)
+    ).numpy()
     opp_ok: dict[str, float] = {}
     for rule in ("pads", "across"):
         m = np.array([r == rule for r in rules])

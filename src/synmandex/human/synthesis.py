@@ -65,6 +65,7 @@ from synmandex.objects import FunctionalPart, PreparedObject
 
 __all__ = [
     "CONTACT_NAMES",
+    "THUMB_DISTAL",
     "HumanGraspSet",
     "SynthConfig",
     "contact_rule",
