@@ -165,7 +165,7 @@ def test_thumb_opposition_measure(objects: dict[str, PreparedObject]) -> None:
     """On the box: a thumb tip on the face opposite the index tip gives 1 (pads), on the same
     face -1; a thumb off the object gives -1; ``across`` uses the palm's approach normal."""
     box = objects["box"]
-    lo, hi = (torch.as_tensor(b, dtype=torch.float32) for b in box.mesh.bounds)
+    lo, hi = (torch.tensor(np.array(b), dtype=torch.float32) for b in box.mesh.bounds)
     mid = (lo + hi) / 2
     kp = mid.repeat(3, 21, 1)  # (3, 21, 3)
     kp[0, 4, 0], kp[0, 8, 0] = lo[0] + 0.002, hi[0] - 0.002  # thumb and index on opposite x faces

@@ -1,32 +1,40 @@
 """Taxonomy-driven human grasp synthesis on a prepared object, with pre-grasps.
 
-Steps (all batched over B candidates, one seeded ``torch.Generator``):
+The object rests on a table in its most stable pose (``obj.stable_poses[0]``,
+:func:`table_frame`); everything is computed and stored in the object frame. Steps (all
+batched over B candidates, one seeded ``torch.Generator``):
 
 1. **Targets**: for every graspable functional part, :func:`~synmandex.human.taxonomy.choose_types`
    gives the suited types; a candidate draws a (part, type) pair, then a surface sample inside
-   the part's box (+5 mm) whose normal suits the type's approach (``side``: |n_z| < 0.7,
-   ``top``: n_z > 0.6; never from below, n_z > -0.3) and that lies further than 2 cm from
-   every part left free (lens, spout, nozzle, button, trigger, screen, opening, hole).
+   the part's box (+5 mm) whose normal suits the type's approach relative to the table's
+   ``up`` (never from below, ``n . up > -0.3``; ``top``: > 0.6; ``side``: across the part's
+   long axis or ``up``) and that lies further than 2 cm from every part left free.
 2. **Wrist**: palm normal (+z of the wrist frame) along ``-n``; fingers (+x) across the
    part's long axis for wrap and hook types (``x = axis x n``, either sign), else a random
-   direction in the tangent plane; +-15 degrees of random roll about the normal.
-3. **Approach**: the type's anchor (palm centre or fingertip centroid of the pre-shape) is
-   put at ``p + d n`` for the smallest ``d`` of a ladder (-3 cm to +8 cm in 1 cm steps, then
-   one 5 mm refinement) at which the flat hand (palm-anchored types) or the pre-shaped hand
-   (tip-anchored types) does not penetrate (<= ``close_tol_m``), plus the type's stand-off.
-4. **Closing**: each digit walks its own path, from the flat pose (``s = -1``) through the
-   pre-shape (``s = 0``) along the synergy ``preshape + s (closed - preshape)`` to ``s = 1``;
-   ``s`` is the last of ``close_levels`` levels in [-1, 1] before that digit penetrates,
-   refined by ``bisect_steps`` bisections: fingers close until contact (or their target), and
-   a digit whose pre-shape would penetrate opens until it does not.
-5. **Checks**: keep candidates whose whole skin penetrates the object or the table under it
-   (the plane at the object's lowest point, z up) <= ``max_penetration_m`` and whose
-   contacts (digit or palm skin within ``contact_m``) satisfy the type. Penetration and
-   contact are measured per capsule as ``r - sdf(c)`` at 9 points ``c`` along its axis (an
-   upper bound on the depth of any skin point; see :func:`_skin_wrist`).
+   direction in the tangent plane; +-15 degrees of random roll; fingers pointing up are
+   turned round (the forearm would be under the table).
+3. **Approach**: the type's anchor (palm centre, or where the active fingertips meet in the
+   closed pose) is put at ``p + d n`` for the smallest ``d`` of a ladder (-3 cm to +8 cm in
+   1 cm steps, then one 5 mm refinement) at which the approaching hand (flat fingers and the
+   pre-shaped thumb for palm types; the pre-shape for tip types) touches neither object nor
+   table (<= ``close_tol_m``), plus the type's stand-off.
+4. **Closing by contact**: each digit walks its own path, from the flat pose (``s = -1``)
+   through the pre-shape (``s = 0``) along the synergy ``preshape + s (closed - preshape)``
+   to the target (``s = 1``) and, unless the type leaves it free, on to ``close_beyond``
+   (clamped to the limits); ``s`` is the last of ``close_levels`` levels before that digit
+   penetrates, refined by ``bisect_steps`` bisections. Power types then flex each digit's
+   distal joints on until they touch as well.
+5. **Checks**: skin penetration into object or table <= ``max_penetration_m``; the type's
+   contacts (digit or palm skin within ``contact_m``); curled fingers for power types; the
+   type's thumb opposition (:func:`thumb_opposition`); wrist and forearm above the table.
+   Penetration and contact are measured per capsule as ``r - sdf(c)`` at 9 points ``c`` along
+   its axis (an upper bound on the depth of any skin point; see :func:`_skin_wrist`).
 6. **Pre-grasp** (the frame 0.2 s before contact): wrist backed off ``backoff_m`` along the
    approach (-z of the wrist), joints ``start + pre_close (grasp - start)`` with ``start`` the
-   pre-shape (or the flat pose for a digit that had to open); it must not penetrate either.
+   pre-shape (or the flat pose for a digit that had to open); it must pass the same
+   penetration and arm checks.
+7. **Selection**: of the candidates that pass, the ones with the most human-like finger
+   posture under the posture prior (:mod:`synmandex.human.posture`, ``posture="rank"``).
 """
 
 from __future__ import annotations
