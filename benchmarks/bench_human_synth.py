@@ -20,7 +20,9 @@ Measures per object (hand rows of the grasps returned):
 - ``opposition_ok_frac`` per rule: ``thumb_opposition`` (thumb tip in contact; ``across``
   against the palm's approach normal, -z of the wrist) at least ``MIN_OPPOSITION``, the
   synthesiser's own rule re-measured from the stored records;
-- ``posture_in95_frac``: poses inside the posture prior's 95 % region.
+- ``posture_in95_frac`` / ``posture_pre_in95_frac``: grasp / pre-grasp poses inside the
+  posture prior's 95 % region (the pre-grasp to 1e-4 relative: projected ones lie on its
+  boundary).
 """
 
 from __future__ import annotations
@@ -103,6 +105,7 @@ def measure(g: HumanGraspSet, obj: PreparedObject) -> dict[str, object]:
     wraps = [i for i, t in enumerate(g.grasp_type) if t in WRAPS]
     prior = default_posture_prior()
     inside = prior.inside(torch.as_tensor(g.pose, dtype=torch.float64)).numpy()
+    d2_pre = prior.mahalanobis2(torch.as_tensor(g.pose_pre, dtype=torch.float64)).numpy()
     return {
         "grasps": sum(g.type_counts().values()),
         "hand_rows": n,
@@ -115,6 +118,7 @@ def measure(g: HumanGraspSet, obj: PreparedObject) -> dict[str, object]:
         "free_finger_straight_frac": round(straight / max(nonfree, 1), 3),
         "opposition_ok_frac": opp_ok,
         "posture_in95_frac": round(float(inside.mean()), 3),
+        "posture_pre_in95_frac": round(float((d2_pre <= prior.threshold() * (1 + 1e-4)).mean()), 3),
         "types": g.type_counts(),
     }
 
@@ -149,6 +153,7 @@ def main() -> None:
             "below_table_frac",
             "free_finger_straight_frac",
             "posture_in95_frac",
+            "posture_pre_in95_frac",
         ):
             v = row.get(key)
             if isinstance(v, (int, float)):

@@ -114,3 +114,22 @@ def test_shipped_prior_reproduces() -> None:
     shipped = default_posture_prior()
     np.testing.assert_allclose(fresh.mean, shipped.mean, atol=1e-4)
     np.testing.assert_allclose(fresh.cov, shipped.cov, atol=1e-5)
+
+
+def test_pregrasp_postures_projected_into_the_region() -> None:
+    """With ``pregrasp_posture="project"`` every pre-grasp pose lies in the 95 % region (to
+    rounding) and the grasp itself is the same as without the projection."""
+    from synmandex.human.synthesis import SynthConfig, synthesize_grasps
+    from synmandex.objects import ConvexConfig, ObjectPrepConfig, prepare
+
+    cfg = ObjectPrepConfig(convex=ConvexConfig(method="hull"), n_surface_samples=2048, n_check_points=100)
+    obj = prepare("box", cfg)
+    a = synthesize_grasps(obj, 4, SynthConfig(types=("power_sphere",), seed=0))
+    b = synthesize_grasps(obj, 4, SynthConfig(types=("power_sphere",), seed=0, pregrasp_posture="off"))
+    prior = default_posture_prior()
+    d2 = prior.mahalanobis2(torch.as_tensor(a.pose_pre, dtype=torch.float64))
+    assert len(a) > 0
+    assert bool((d2 <= prior.threshold() * (1 + 1e-4)).all())
+    assert not bool(prior.inside(torch.as_tensor(b.pose_pre, dtype=torch.float64)).all())
+    common = min(len(a), len(b))
+    np.testing.assert_array_equal(a.pose[:common], b.pose[:common])

@@ -31,8 +31,9 @@ batched over B candidates, one seeded ``torch.Generator``):
    its axis (an upper bound on the depth of any skin point; see :func:`_skin_wrist`).
 6. **Pre-grasp** (the frame 0.2 s before contact): wrist backed off ``backoff_m`` along the
    approach (-z of the wrist), joints ``start + pre_close (grasp - start)`` with ``start`` the
-   pre-shape (or the flat pose for a digit that had to open); it must pass the same
-   penetration and arm checks.
+   pre-shape (or the flat pose for a digit that had to open), projected into the posture
+   prior's 95 % region (``pregrasp_posture``); it must pass the same penetration and arm
+   checks.
 7. **Selection**: of the candidates that pass, the ones with the most human-like finger
    posture under the posture prior (:mod:`synmandex.human.posture`, ``posture="rank"``).
 """
@@ -114,6 +115,11 @@ class SynthConfig(Config):
             synthesised grasps are inside it: the real frames are free hand motion, not
             grasps; BENCHMARKS.md); ``"off"`` ignores it.
         posture_path: posture prior JSON ('' = the shipped one, or the limits fallback).
+        pregrasp_posture: ``"project"`` moves a pre-grasp's joints outside the posture prior's
+            ``posture_level`` region onto its boundary (along the ray to the prior's mean: the
+            hand relaxes toward the real frames' average posture; the pre-grasp touches
+            nothing, so no contact is lost, and it is checked for penetration afterwards);
+            ``"off"`` keeps ``start + pre_close (grasp - start)``.
         table: ``"stable"``: the object rests on a table in its most probable stable pose
             (``obj.stable_poses[0]``); ``"frame"``: upright as its frame has it (z up), the
             table at its lowest point. Grasps are stored in the object frame either way.
@@ -144,6 +150,7 @@ class SynthConfig(Config):
     posture: Literal["rank", "reject", "off"] = "rank"
     posture_level: float = 0.95
     posture_path: str = ""
+    pregrasp_posture: Literal["project", "off"] = "project"
     table: Literal["stable", "frame"] = "stable"
     min_wrap_flex_deg: float = 45.0
     wrap_roll_deg: float = 0.0
@@ -500,6 +507,8 @@ def _place_and_close(
     # Pre-grasp: back off along the approach, open toward the pre-shape.
     q_start = torch.where((s @ dof_mask) >= 0, q0, torch.zeros_like(q0))  # start of each digit's path
     q_pre = q_start + cfg.pre_close * (q - q_start)
+    if cfg.pregrasp_posture == "project":  # off the object: a relaxed, human-like finger posture
+        q_pre = cfg_posture(cfg).project(q_pre.double(), cfg.posture_level).to(q_pre.dtype)
     t_pre = t_wrist + cfg.backoff_m * cand.n
     fk_pre, pts_pre = _skin_wrist(hand, q_pre, cand.shape)
     pen_pre = torch.relu(rad - _scene_sdf(obj, table, _to_object(cand.R, t_pre, pts_pre))).amax(-1)
