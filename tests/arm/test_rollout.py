@@ -102,6 +102,23 @@ def test_unreachable_and_obstructed_grasps_are_labelled(box: PreparedObject) -> 
     assert r.t.shape == (0,)
 
 
+def test_given_pregrasp_hand_joints_are_the_approach(box: PreparedObject) -> None:
+    """``q_hand_pre`` replaces the open hand of the pre-grasp and approach; bad shapes raise."""
+    from synmandex.errors import ShapeError
+
+    cfg, arms, T_wo, Ts, qs = _box_task(box, "right")
+    q = np.stack([qs[0]] * 2)
+    T = np.stack([Ts[0]] * 2)
+    q_pre = q + 0.05 * (arms[0].hand.q_open.numpy() - q)  # nearly closed
+    gen = torch.Generator().manual_seed(0)
+    plan = plan_rollouts(arms, [T], [q], T_wo, box.sdf, cfg, gen, q_hand_pre=[q_pre])
+    np.testing.assert_allclose(plan.q_hand_open[0], q_pre)
+    default = plan_rollouts(arms, [T], [q], T_wo, box.sdf, cfg, torch.Generator().manual_seed(0))
+    np.testing.assert_allclose(default.q_hand_open[0], np.stack([arms[0].hand.q_open.numpy()] * 2))
+    with pytest.raises(ShapeError, match="q_hand_pre"):
+        plan_rollouts(arms, [T], [q], T_wo, box.sdf, cfg, gen, q_hand_pre=[q_pre[:1]])
+
+
 def test_rollout_config_validation() -> None:
     from synmandex.arm import RolloutConfig
     from synmandex.errors import ConfigError

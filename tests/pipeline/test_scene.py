@@ -167,6 +167,8 @@ def test_config_validates_oversample_and_margin() -> None:
     ):
         with pytest.raises(ConfigError):
             ProposalConfig(**bad)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="arm_pregrasp"):
+        GenerateConfig(arm_pregrasp="closed")  # type: ignore[arg-type]
     cfg = GenerateConfig(proposals=ProposalConfig(oversample=2, table_margin_m=0.02))
     assert GenerateConfig.from_json(cfg.to_json()) == cfg
 

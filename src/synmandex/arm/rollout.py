@@ -126,6 +126,7 @@ def plan_rollouts(
     sdf: SDFGrid | None,
     config: ArmConfig | None = None,
     generator: torch.Generator | None = None,
+    q_hand_pre: Sequence[np.ndarray] | None = None,
 ) -> RolloutPlan:
     """Keyframes and kinematic labels of B grasp tasks (module docstring).
 
@@ -134,6 +135,9 @@ def plan_rollouts(
             grasp of arm h.
         T_world_object: (B, 4, 4) or (4, 4) object poses; ``sdf`` its SDF (arm-object checks).
         config: the arm stage settings; generator: IK's random seeds.
+        q_hand_pre: optional ``(B, J)`` per arm: the hand joints of the pre-grasp and the
+            approach (default the hand's open pose ``q_open``), e.g. a contact-derived
+            pre-grasp (:mod:`synmandex.sim.derive`).
     """
     t0 = time.perf_counter()
     cfg = config or ArmConfig()
@@ -149,7 +153,7 @@ def plan_rollouts(
     scene = SceneGeometry(h_table, sdf, _tensor(Two))
     ik_g = solve_ik(build_ik_problem(arms, T_g, q_g, scene, cfg.ik), generator)
     q_open, q_sq, T_pre, T_lift = [], [], [], []
-    for arm, T, q in zip(arms, T_g, q_g, strict=True):
+    for h, (arm, T, q) in enumerate(zip(arms, T_g, q_g, strict=True)):
         n_palm = torch.as_tensor(palm_normal_wrist(arm.hand))
         Tp = T.clone()
         Tp[:, :3, 3] -= rc.pregrasp_backoff_m * (T[:, :3, :3] @ n_palm)  # (B, 3)
@@ -157,7 +161,15 @@ def plan_rollouts(
         Tl = T.clone()
         Tl[:, 2, 3] += rc.lift_height_m
         T_lift.append(Tl)
-        q_open.append(arm.hand.q_open[None].expand(B, -1).clone())
+        if q_hand_pre is None:
+            q_open.append(arm.hand.q_open[None].expand(B, -1).clone())
+        else:
+            qp = _tensor(q_hand_pre[h])
+            if qp.shape != (B, arm.hand.num_joints):
+                raise ShapeError(
+                    f"q_hand_pre[{h}] must be ({B}, {arm.hand.num_joints}), got {tuple(qp.shape)}"
+                )
+            q_open.append(qp)
         sq = q + rc.squeeze_rad * torch.as_tensor(squeeze_direction(arm.hand))
         q_sq.append(torch.maximum(torch.minimum(sq, arm.hand.upper), arm.hand.lower))
     init = [r.q_arm[:, None] for r in ik_g.arms]

@@ -81,7 +81,12 @@ class GenerateConfig(Config):
     ``table_margin_m`` = 12 mm above the table, beyond the arm IK's 10 mm collision margin,
     so that IK does not trade wrist accuracy for table clearance. The floating-hand check
     approaches and squeezes with configurations derived from each grasp's contacts
-    (``sim.derive.method = "contact"``, :mod:`synmandex.sim.derive`). ``hand`` is a hand
+    (``sim.derive.method = "contact"``, :mod:`synmandex.sim.derive`); with ``arm_pregrasp``
+    ``"contact"`` the arms approach with those pre-grasp joints too, ``"open"`` with the hands
+    open, ``"auto"`` (default) contact for two hands and open for one (measured: two hands on
+    mug, box, bottle, apple 19 -> 37 of 192 admitted with contact, one hand 88 -> 67: the
+    partly closed hand slips more often when it closes alone; docs/generate.md).
+    ``hand`` is a hand
     family: the run uses
     ``{hand}_right`` and/or ``{hand}_left`` as ``mode`` asks. ``seed`` and the object's name
     give every random draw (:func:`object_seed`), so an object's entry does not depend on
@@ -95,6 +100,7 @@ class GenerateConfig(Config):
     seed: int = 0
     table: bool = True
     placement_yaws: int = 12
+    arm_pregrasp: Literal["auto", "contact", "open"] = "auto"
     proposals: ProposalConfig = dataclasses.field(default_factory=ProposalConfig)
     retarget: RetargetConfig = dataclasses.field(default_factory=RetargetConfig)
     grasp: GraspConfig = dataclasses.field(
@@ -110,6 +116,8 @@ class GenerateConfig(Config):
             raise ConfigError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.prior not in PRIORS:
             raise ConfigError(f"prior must be one of {PRIORS}, got {self.prior!r}")
+        if self.arm_pregrasp not in ("auto", "contact", "open"):
+            raise ConfigError(f"arm_pregrasp must be 'auto', 'contact' or 'open', got {self.arm_pregrasp!r}")
         if not (isinstance(self.placement_yaws, int) and self.placement_yaws >= 1):
             raise ConfigError(f"placement_yaws must be an integer >= 1, got {self.placement_yaws!r}")
         if not (isinstance(self.seeds, int) and self.seeds >= 1):

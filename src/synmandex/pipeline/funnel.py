@@ -405,22 +405,23 @@ def _stable(
     c: _Candidates,
     cfg: GenerateConfig,
     workers: int,
-) -> tuple[np.ndarray, float]:
-    """Six-direction floating-hand validation of the grounded candidates; (N, H, J) squeeze
-    joints (the grasp joints where a candidate did not get this far) and seconds."""
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """Six-direction floating-hand validation of the grounded candidates; the derived
+    pre-grasp and squeeze joints (N, H, J) (the grasp joints where a candidate did not get
+    this far) and seconds."""
     from synmandex.sim.evaluate import validate_records
     from synmandex.sim.protocol import failure_reason
     from synmandex.sim.record import GraspRecord, SimObject
 
     t0 = time.perf_counter()
-    q_sq = q_g.copy()
+    q_pre, q_sq = q_g.copy(), q_g.copy()
     live = np.flatnonzero(c.alive())
     records = []
     for i, hg in zip(
         live, derived_hand_grasps(problem, T_world_object, T_g, q_g, contacts, live, cfg), strict=True
     ):
         for h, g in enumerate(hg):
-            q_sq[i, h] = g.q_squeeze
+            q_pre[i, h], q_sq[i, h] = g.q_pregrasp, g.q_squeeze
         records.append(GraspRecord(source, T_world_object, hg, source=f"{source}#{i}"))
     if records:
         verdicts = validate_records(
@@ -431,7 +432,7 @@ def _stable(
             disp[i], rot[i] = v.displacement_m * 1000.0, v.rotation_deg
             if not v.passed:
                 c.fail(int(i), "stable", failure_reason(v, cfg.sim))
-    return q_sq, time.perf_counter() - t0
+    return q_pre, q_sq, time.perf_counter() - t0
 
 
 def placement_yaws(
@@ -465,6 +466,7 @@ def _arm(
     T_world_object: np.ndarray,
     T_g: np.ndarray,
     q_g: np.ndarray,
+    q_pre: np.ndarray,
     c: _Candidates,
     cfg: GenerateConfig,
     gen: torch.Generator,
@@ -472,9 +474,9 @@ def _arm(
 ) -> tuple[list[tuple[int, RolloutResult]], float, float]:
     """IK and lift rollouts of the stable candidates; (candidate, result) of every simulated one.
 
-    The arms approach with the hands open and squeeze by ``RolloutConfig.squeeze_rad``: with
-    the table under the object, the contact-derived pre-grasp and squeeze of the floating
-    check admitted fewer lifts (docs/generate.md).
+    With ``cfg.arm_pregrasp`` ``"contact"`` (``"auto"`` with two hands) the hands approach
+    with the floating check's contact-derived pre-grasp joints ``q_pre`` (N, H, J); else open.
+    Either way they squeeze by ``RolloutConfig.squeeze_rad`` (docs/generate.md).
     """
     from synmandex.arm.robot import build_arms
     from synmandex.arm.rollout import plan_rollouts
@@ -494,7 +496,9 @@ def _arm(
     T_wo = yaw_about_object(T_world_object, yaw)  # (k, 4, 4)
     T_w = [np.einsum("bij,bjk->bik", T_wo, T_g[live, k]) for k in order]
     q_h = [q_g[live, k] for k in order]
-    plan = plan_rollouts(arms, T_w, q_h, T_wo, obj.sdf, acfg, gen)
+    contact = cfg.arm_pregrasp == "contact" or (cfg.arm_pregrasp == "auto" and len(hands) == 2)
+    q_app = [q_pre[live, k] for k in order] if contact else None
+    plan = plan_rollouts(arms, T_w, q_h, T_wo, obj.sdf, acfg, gen, q_hand_pre=q_app)
     ik = plan.ik_grasp
     pos = torch.stack([a.wrist_pos_err_m for a in ik.arms]).amax(0).double().numpy()
     rot = torch.stack([a.wrist_rot_err_deg for a in ik.arms]).amax(0).double().numpy()
@@ -595,10 +599,14 @@ def generate_object(
         T_g, q_g, contacts, seconds["grasp"] = _ground(problem, c, cfg, progress)
         if progress:
             progress("stable", 0, 1)
-        q_sq, seconds["stable"] = _stable(source, obj, problem, T_wo, T_g, q_g, contacts, c, cfg, workers)
+        q_pre, q_sq, seconds["stable"] = _stable(
+            source, obj, problem, T_wo, T_g, q_g, contacts, c, cfg, workers
+        )
         if progress:
             progress("arm", 0, 1)
-        rolled, seconds["ik"], seconds["rollout"] = _arm(obj, hands, T_wo, T_g, q_g, c, cfg, gen, workers)
+        rolled, seconds["ik"], seconds["rollout"] = _arm(
+            obj, hands, T_wo, T_g, q_g, q_pre, c, cfg, gen, workers
+        )
         seconds["total"] = time.perf_counter() - t_start
         entry = _entry(
             name, source, hands, problem, T_wo, c, T_g, q_g, q_sq, contacts, rolled, cfg, seed, seconds
