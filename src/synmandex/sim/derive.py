@@ -34,7 +34,7 @@ import torch
 
 from synmandex.errors import ShapeError
 from synmandex.sim.config import DeriveConfig
-from synmandex.sim.record import palm_normal_wrist
+from synmandex.sim.record import palm_normal_wrist, palm_rule_joints
 
 if TYPE_CHECKING:
     from synmandex.hands import HandModel
@@ -122,11 +122,7 @@ def derive_contact_grasps(
     palm = palm_normal_wrist(hand)  # (3,) wrist frame
     T_pre = T.copy()
     T_pre[:, :3, 3] -= cfg.contact_backoff_m * (T[:, :3, :3] @ palm)  # (B, 3)
-    # Palm-rule joints, for hands without a contact on a moving link.
-    from synmandex.sim.record import squeeze_direction
-
-    q_pre = np.clip(q + cfg.pregrasp_open_fraction * (hand.q_open.double().numpy() - q), lo, hi)
-    q_sq = np.clip(q + cfg.squeeze_rad * squeeze_direction(hand), lo, hi)
+    q_pre, q_sq = palm_rule_joints(hand, q, cfg)  # for hands without a contact on a moving link
     if B == 0 or K == 0:
         return ContactDerivation(T_pre, q_pre, q_sq)
     R_T = np.swapaxes(T[:, :3, :3], 1, 2)  # (B, 3, 3) world -> wrist rotation

@@ -147,14 +147,21 @@ def derive_hand_grasp(
     _check_transform(T, f"{hand.name}.T_world_wrist")
     if q.shape != (hand.num_joints,):
         raise ShapeError(f"q_grasp must have shape ({hand.num_joints},) for {hand.name}, got {q.shape}")
-    lo, hi = hand.lower.numpy(), hand.upper.numpy()
     n_world = T[:3, :3] @ palm_normal_wrist(hand)  # (3,)
     T_pre = T.copy()
     T_pre[:3, 3] -= cfg.pregrasp_backoff_m * n_world
-    q_open = hand.q_open.numpy()
-    q_pre = np.clip(q + cfg.pregrasp_open_fraction * (q_open - q), lo, hi)
-    q_sq = np.clip(q + cfg.squeeze_rad * squeeze_direction(hand), lo, hi)
+    q_pre, q_sq = palm_rule_joints(hand, q, cfg)
     return HandGrasp(hand.name, T_pre, T.copy(), T.copy(), q_pre, q.copy(), q_sq)
+
+
+def palm_rule_joints(hand: HandModel, q: np.ndarray, config: DeriveConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The palm rule's pre-grasp and squeeze joints for grasp joints ``q`` (..., J): moved
+    ``pregrasp_open_fraction`` towards ``q_open``, and ``squeeze_rad`` along the closing
+    direction, clamped to the limits."""
+    lo, hi = hand.lower.numpy(), hand.upper.numpy()
+    q_pre = np.clip(q + config.pregrasp_open_fraction * (hand.q_open.numpy() - q), lo, hi)
+    q_sq = np.clip(q + config.squeeze_rad * squeeze_direction(hand), lo, hi)
+    return q_pre, q_sq
 
 
 def records_equal(a: Sequence[GraspRecord], b: Sequence[GraspRecord], atol: float = 1e-9) -> bool:
