@@ -92,10 +92,26 @@ def test_unreachable_and_obstructed_grasps_are_labelled(box: PreparedObject) -> 
     T_up[:3, 3] = [0.45, -0.1, cfg.layout.table_height + 0.06]
     tasks = [Ts[0], T_far, T_up]
     q = np.stack([qs[0]] * 3)
-    plan = plan_rollouts(arms, [np.stack(tasks)], [q], T_wo, box.sdf, cfg, torch.Generator().manual_seed(0))
+    palm_only = dataclasses.replace(
+        cfg, rollout=dataclasses.replace(cfg.rollout, approaches=(("palm", 1.0),))
+    )
+    gen = torch.Generator().manual_seed(0)
+    plan = plan_rollouts(arms, [np.stack(tasks)], [q], T_wo, box.sdf, palm_only, gen)
     assert plan.label[0] is None
     assert plan.label[1] == "wrist_unreachable"
     assert plan.label[2] == "approach_collision"
+    # the default approaches try again from above: the same grasp is then approached downwards
+    plan_up = plan_rollouts(
+        arms, [np.stack(tasks)], [q], T_wo, box.sdf, cfg, torch.Generator().manual_seed(0)
+    )
+    assert plan_up.label == (None, "wrist_unreachable", None)
+    pre = arms[0].wrist_pose(torch.as_tensor(plan_up.q_arm_pre[0])).numpy()  # (3, 4, 4)
+    np.testing.assert_allclose(
+        pre[2, :3, 3], T_up[:3, 3] + [0.0, 0.0, cfg.rollout.pregrasp_backoff_m], atol=5e-3
+    )
+    # a candidate the first approach suits keeps exactly the first approach's pre-grasp
+    np.testing.assert_array_equal(plan_up.q_arm_pre[0][0], plan.q_arm_pre[0][0])
+    np.testing.assert_array_equal(plan_up.q_arm_grasp[0], plan.q_arm_grasp[0])
     scene = ArmScene(arm_scene_xml(arms, cfg.layout, box.convex_parts, box.mass, cfg.rollout), arms)
     r = execute_rollout(scene, plan, 1, cfg)
     assert r.label == "wrist_unreachable"
@@ -127,6 +143,12 @@ def test_rollout_config_validation() -> None:
         RolloutConfig(lift_height_m=0.05)
     with pytest.raises(ConfigError, match="timestep"):
         RolloutConfig(timestep=0.5)
+    with pytest.raises(ConfigError, match="approaches"):
+        RolloutConfig(approaches=(("sideways", 1.0),))
+    with pytest.raises(ConfigError, match="approaches"):
+        RolloutConfig(approaches=(("palm", 0.0),))
+    with pytest.raises(ConfigError, match="at least one"):
+        RolloutConfig(approaches=())
     cfg = ArmConfig()
     assert ArmConfig.from_yaml(cfg.to_yaml()) == cfg
     assert dataclasses.replace(cfg.rollout, hold_s=0.0).hold_s == 0.0

@@ -24,6 +24,8 @@ from synmandex.grasp.problem import build_grasp_problem
 from synmandex.grasp.records import load_grasps, save_grasps
 from synmandex.grasp.state import GraspState, HandState, random_init, state_from_poses
 
+from .fd import assert_translation_gradient
+
 CFG = GraspConfig(dtype="float64", optimizer=OptimizerConfig(iterations=60))
 FAST = GraspConfig(optimizer=OptimizerConfig(iterations=20))  # float32, a few steps
 
@@ -92,13 +94,7 @@ def test_energy_terms_and_gradient(apple, xhand) -> None:  # type: ignore[no-unt
         )
         return evaluate_energy(p, st, init).total.sum()
 
-    (g,) = torch.autograd.grad(total(t), t)
-    eps = 1e-6
-    for k in range(3):
-        e = torch.zeros(1, 3, dtype=torch.float64)
-        e[0, k] = eps
-        fd = (total(t.detach() + e) - total(t.detach() - e)) / (2 * eps)
-        assert g[0, k].item() == pytest.approx(fd.item(), rel=1e-3, abs=1e-3)
+    assert_translation_gradient(total, t)
 
 
 def test_unit_normals_fall_back_where_the_sdf_gradient_vanishes() -> None:

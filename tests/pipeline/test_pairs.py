@@ -49,6 +49,47 @@ def test_pair_scores_reject_overlap_and_the_table_and_prefer_opposite_sides() ->
     assert s.opposite_cos[0, 0] < s.opposite_cos[0, 3]  # left 0 across the object, left 3 beside it
 
 
+def test_mount_gaps_match_brute_force_and_reject_overlapping_wrist_links() -> None:
+    from synmandex.hands.collision import capsules_signed_distance_np, sample_capsule_surface
+
+    right = [[0.0, -0.12, 0.2], [0.0, -0.05, 0.2]]
+    left = [[0.0, 0.12, 0.2], [0.03, 0.05, 0.2]]
+    Tr, kr = (np.stack(x) for x in zip(*[_hand(p) for p in right], strict=True))
+    Tl, kl = (np.stack(x) for x in zip(*[_hand(p) for p in left], strict=True))
+    mounts = [next(a for a in ARMS if a.hand.side == side).mount_capsules() for side in ("right", "left")]
+    gaps = pairs.mount_gaps(Tr, Tl, kr, kl, mounts)
+    rng = np.random.default_rng(0)
+
+    def posed(T: np.ndarray, m: object) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        a, b, r = (np.asarray(v, dtype=np.float64) for v in (m.a, m.b, m.radius))  # type: ignore[attr-defined]
+        return a @ T[:3, :3].T + T[:3, 3], b @ T[:3, :3].T + T[:3, 3], r
+
+    for i in range(2):
+        for j in range(2):
+            (ar, br, rr), (al, bl, rl) = posed(Tr[i], mounts[0]), posed(Tl[j], mounts[1])
+            # brute force: surface samples of one mount against the other's signed distance, and
+            # each mount against the other hand's keypoints
+            surf = np.concatenate(
+                [sample_capsule_surface(a, b, r, 4000, rng)[0] for a, b, r in zip(ar, br, rr, strict=True)]
+            )
+            d_mm = capsules_signed_distance_np(surf, al, bl, rl).min()
+            d_k = min(
+                capsules_signed_distance_np(kl[j], ar, br, rr).min(),
+                capsules_signed_distance_np(kr[i], al, bl, rl).min(),
+            )
+            want = min(d_mm, d_k - pairs.KEYPOINT_RADIUS_M)
+            assert gaps[i, j] == pytest.approx(want, abs=2e-3)
+    assert gaps[0, 0] > 0.05  # 24 cm apart: clear
+    assert gaps[1, 1] < 0  # 10 cm apart: the wrist links overlap
+    s = pairs.pair_scores(
+        kr, kl, Tr, Tl, _T_world_object(), TABLE, ARMS, SIDES, 12, 0.015, np.zeros(3), mounts=mounts
+    )
+    np.testing.assert_allclose(s.mount_gap_m, gaps)
+    assert s.rejected[1, 1]
+    assert not s.rejected[0, 0]
+    assert np.isinf(_scores(right, left).mount_gap_m).all()  # no mounts given: no check
+
+
 def _reach(s: pairs.PairScores, i: int, j: int) -> float:
     return float(s.score[i, j] - 2.0 + s.opposite_cos[i, j] + scene.REJECT_PENALTY * s.rejected[i, j])
 

@@ -14,6 +14,8 @@ from synmandex.config import Config, require_in_range, require_non_negative, req
 from synmandex.errors import ConfigError, check_choice
 
 LAYOUT_NAMES = ("bimanual", "right", "left")
+#: Directions a pre-grasp can be backed off along (:class:`RolloutConfig` ``approaches``).
+APPROACH_DIRECTIONS = ("palm", "up", "palm+up")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -178,7 +180,11 @@ class RolloutConfig(Config):
 
     Phases (seconds of simulated time): ``approach`` from the pre-grasp (wrist backed off
     ``pregrasp_backoff_m`` against the palm normal, fingers at the open pose) to the grasp
-    wrist pose; ``close`` to the grasp joints; ``squeeze`` ``squeeze_rad`` further along the
+    wrist pose; where that pre-grasp or its approach path is blocked (the table, the object,
+    the other arm) the next of ``approaches`` is tried: ``(direction, fraction)`` moves the
+    pre-grasp ``fraction * pregrasp_backoff_m`` back along ``"palm"`` (the palm normal),
+    ``"up"`` (world z) or ``"palm+up"`` (their normalised sum), and the first that is
+    reachable and clear wins; ``close`` to the grasp joints; ``squeeze`` ``squeeze_rad`` further along the
     hand's closing direction; ``lift`` the wrists up by ``lift_height_m``; ``hold`` still.
     Paths between configurations are joint-space lines, collision-checked at
     ``path_checks`` points. The lift succeeds when the object's height rises more than
@@ -192,6 +198,7 @@ class RolloutConfig(Config):
     """
 
     pregrasp_backoff_m: float = 0.1
+    approaches: tuple[tuple[str, float], ...] = (("palm", 1.0), ("palm+up", 1.0), ("up", 1.0), ("palm", 0.5))
     approach_s: float = 0.4
     close_s: float = 0.3
     squeeze_s: float = 0.2
@@ -226,6 +233,14 @@ class RolloutConfig(Config):
             "friction",
         ):
             require_positive(name, getattr(self, name))
+        if not self.approaches:
+            raise ConfigError("approaches needs at least one (direction, fraction) pair")
+        for a in self.approaches:
+            if len(a) != 2 or a[0] not in APPROACH_DIRECTIONS or not 0.0 < float(a[1]) <= 2.0:
+                raise ConfigError(
+                    f"approaches must be (direction, fraction) pairs with direction in "
+                    f"{APPROACH_DIRECTIONS} and 0 < fraction <= 2, got {a!r}"
+                )
         for name in ("squeeze_s", "hold_s", "squeeze_rad", "arm_kv"):
             require_non_negative(name, getattr(self, name))
         require_in_range("timestep", self.timestep, 1e-4, 0.02)

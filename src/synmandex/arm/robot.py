@@ -24,6 +24,7 @@ from synmandex.arm.ur5e import (
     ur5e_spec,
 )
 from synmandex.errors import ShapeError
+from synmandex.grasp.problem import MountCapsules
 from synmandex.hands import HandFK, HandModel, get_hand
 from synmandex.hands.collision import Capsules
 
@@ -129,6 +130,40 @@ class ArmHand:
         pa = (T[..., :3, :3] @ a[None, :, :, None])[..., 0] + T[..., :3, 3]  # (B, C, 3)
         pb = (T[..., :3, :3] @ b[None, :, :, None])[..., 0] + T[..., :3, 3]  # (B, C, 3)
         return Capsules(pa, pb, r, self.capsule_body.to(a.device))
+
+    def mount_capsules(self) -> MountCapsules:
+        """The arm's capsules that move with the hand, in the hand's wrist frame.
+
+        The last body (wrist 3, rigid with the flange) exactly; the one before it (wrist 2,
+        turning about joint 6's axis relative to the hand) as its envelope over joint 6: a
+        capsule on that axis spanning its endpoints' axial range, its radius grown by their
+        largest distance from the axis (the swept capsule lies inside it). The grasp
+        optimiser keeps these clear of the object, the table and the other hand
+        (:class:`~synmandex.grasp.problem.MountCapsules`).
+        """
+        F = self._F.numpy()
+        last = len(F) - 1  # body 6 = body 5 @ F[4] @ Rz(q6); flange = body 6 @ F[5]
+        T_wrist_body6 = np.linalg.inv(F[last] @ self.T_flange_wrist)  # (4, 4)
+        F_inv = np.linalg.inv(F[last - 1])
+
+        def to_wrist(p: np.ndarray) -> tuple[float, float, float]:
+            x = T_wrist_body6[:3, :3] @ p + T_wrist_body6[:3, 3]
+            return (float(x[0]), float(x[1]), float(x[2]))
+
+        a_out, b_out, r_out = [], [], []
+        for c in self.spec.capsules:
+            if c.body == last + 1:
+                a_out.append(to_wrist(np.asarray(c.a)))
+                b_out.append(to_wrist(np.asarray(c.b)))
+                r_out.append(float(c.radius))
+            elif c.body == last:
+                ends = [F_inv[:3, :3] @ np.asarray(e) + F_inv[:3, 3] for e in (c.a, c.b)]
+                rho = max(float(np.hypot(e[0], e[1])) for e in ends)
+                z = sorted(float(e[2]) for e in ends)
+                a_out.append(to_wrist(np.array([0.0, 0.0, z[0]])))
+                b_out.append(to_wrist(np.array([0.0, 0.0, z[1]])))
+                r_out.append(float(c.radius) + rho)
+        return MountCapsules(tuple(a_out), tuple(b_out), tuple(r_out))
 
     def analytic_ik(self, T_world_wrist: torch.Tensor) -> AnalyticIK:
         """The eight closed-form arm branches (B, 8, 6) reaching wrist poses ``(B, 4, 4)``."""

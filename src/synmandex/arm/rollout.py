@@ -40,6 +40,7 @@ from synmandex._io import atomic_write_bytes
 from synmandex.arm.config import ArmConfig, LayoutConfig
 from synmandex.arm.ik import (
     ArmIKResult,
+    ArmTargets,
     IKResult,
     SceneGeometry,
     _arm_arm_capsules,
@@ -152,12 +153,8 @@ def plan_rollouts(
     q_g = [_tensor(q) for q in q_hand]
     scene = SceneGeometry(h_table, sdf, _tensor(Two))
     ik_g = solve_ik(build_ik_problem(arms, T_g, q_g, scene, cfg.ik), generator)
-    q_open, q_sq, T_pre, T_lift = [], [], [], []
+    q_open, q_sq, T_lift = [], [], []
     for h, (arm, T, q) in enumerate(zip(arms, T_g, q_g, strict=True)):
-        n_palm = torch.as_tensor(palm_normal_wrist(arm.hand))
-        Tp = T.clone()
-        Tp[:, :3, 3] -= rc.pregrasp_backoff_m * (T[:, :3, :3] @ n_palm)  # (B, 3)
-        T_pre.append(Tp)
         Tl = T.clone()
         Tl[:, 2, 3] += rc.lift_height_m
         T_lift.append(Tl)
@@ -173,41 +170,35 @@ def plan_rollouts(
         sq = q + rc.squeeze_rad * torch.as_tensor(squeeze_direction(arm.hand))
         q_sq.append(torch.maximum(torch.minimum(sq, arm.hand.upper), arm.hand.lower))
     init = [r.q_arm[:, None] for r in ik_g.arms]
-    # pre-grasp and lift: local solves from the grasp's branch for reachability alone; their
-    # collisions are checked afterwards, so an obstructed pre-grasp is labelled as such
+    # lift: a local solve from the grasp's branch for reachability alone; its path is checked
+    # against the table afterwards
     local = dataclasses.replace(cfg.ik, analytic_seeds=False, random_seeds=0, lambda_coll=0.0)
-    ik_p = solve_ik(build_ik_problem(arms, T_pre, q_open, scene, local), generator, init)
     scene_lift = SceneGeometry(h_table, None, None)
     ik_l = solve_ik(build_ik_problem(arms, T_lift, q_sq, scene_lift, local), generator, init)
-    # paths: approach (pre -> grasp) against table and object; lift (grasp -> lift) against the table
     wrist = dataclasses.replace(cfg.ik, mode="wrist")
     n = rc.path_checks
-    approach_ok = torch.ones(B, dtype=torch.bool)
+    tol = -cfg.ik.max_penetration_m
+    tgs = [build_ik_problem([arm], [T_g[h]], [q_g[h]], scene, wrist).targets[0] for h, arm in enumerate(arms)]
+    ik_p, pre_reach, pre_free, approach_ok = _choose_approaches(
+        arms, T_g, q_open, init, ik_g, tgs, scene, cfg, generator
+    )
+    # lift path against the table and, with two arms, the other arm
     lift_ok = torch.ones(B, dtype=torch.bool)
-    paths_a, paths_l, tgs = [], [], []
+    paths_l = []
     for h, arm in enumerate(arms):
-        tg = build_ik_problem([arm], [T_g[h]], [q_g[h]], scene, wrist).targets[0]
-        tgs.append(tg)
-        pa = _path_points(ik_p.arms[h].q_arm, ik_g.arms[h].q_arm, n)  # (B, n, 6)
         pl = _path_points(ik_g.arms[h].q_arm, ik_l.arms[h].q_arm, n)
-        paths_a.append(pa)
         paths_l.append(pl)
-        ev_a = _evaluate(arm, _expand(tg, n), _repeat_scene(scene, n), wrist, pa.reshape(B * n, 6))
-        ev_l = _evaluate(arm, _expand(tg, n), scene_lift, wrist, pl.reshape(B * n, 6))
-        tol = -cfg.ik.max_penetration_m
-        approach_ok &= (ev_a.table.reshape(B, n) >= tol).all(1) & (ev_a.obj.reshape(B, n) >= tol).all(1)
+        ev_l = _evaluate(arm, _expand(tgs[h], n), scene_lift, wrist, pl.reshape(B * n, 6))
         lift_ok &= (ev_l.table.reshape(B, n) >= tol).all(1)
     if len(arms) == 2:
-        tol = -cfg.ik.max_penetration_m
-        same = torch.arange(n)[None].expand(B, -1)  # point k of one arm's path with point k of the other's
-        for paths, ok in ((paths_a, approach_ok), (paths_l, lift_ok)):
-            c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths, strict=True))
-            ok &= (_pair_clearance(c0, c1, same, same, cfg.ik.kernels) >= tol).all(1)
+        same = torch.arange(n)[None].expand(B, -1)
+        c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths_l, strict=True))
+        lift_ok &= (_pair_clearance(c0, c1, same, same, cfg.ik.kernels) >= tol).all(1)
     labels: list[str | None] = []
     for b in range(B):
-        if not all(bool(r.reachable[b]) for ik in (ik_g, ik_p, ik_l) for r in ik.arms):
+        if not (all(bool(r.reachable[b]) for ik in (ik_g, ik_l) for r in ik.arms) and bool(pre_reach[b])):
             labels.append("wrist_unreachable")
-        elif not (all(bool(r.collision_free[b]) for r in ik_p.arms) and bool(approach_ok[b])):
+        elif not (bool(pre_free[b]) and bool(approach_ok[b])):
             labels.append("approach_collision")
         elif not (bool(ik_g.valid[b]) and bool(lift_ok[b])):
             labels.append("arm_collision")
@@ -229,6 +220,149 @@ def plan_rollouts(
         ik_g,
         time.perf_counter() - t0,
     )
+
+
+def _choose_approaches(
+    arms: Sequence[ArmHand],
+    T_g: Sequence[torch.Tensor],
+    q_open: Sequence[torch.Tensor],
+    init: Sequence[torch.Tensor],
+    ik_g: IKResult,
+    tgs: Sequence[ArmTargets],
+    scene: SceneGeometry,
+    cfg: ArmConfig,
+    generator: torch.Generator | None,
+) -> tuple[IKResult, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Pre-grasp IK per candidate from the first of ``cfg.rollout.approaches`` whose pre-grasp
+    is reachable and clear and whose approach path is clear (every candidate tries the first;
+    the others only where the ones before failed; a candidate that none suits keeps the first's
+    result). Returns the pre-grasp IK and (B,) bools: reachable, collision free, path clear."""
+    rc = cfg.rollout
+    B = T_g[0].shape[0]
+    local = dataclasses.replace(cfg.ik, analytic_seeds=False, random_seeds=0, lambda_coll=0.0)
+    wrist = dataclasses.replace(cfg.ik, mode="wrist")
+    tol = -cfg.ik.max_penetration_m
+    ik_p: IKResult | None = None
+    reach = torch.zeros(B, dtype=torch.bool)
+    free = torch.zeros(B, dtype=torch.bool)
+    clear = torch.zeros(B, dtype=torch.bool)
+    todo = torch.arange(B)
+    for direction, fraction in rc.approaches:
+        T_pre = [
+            T[todo] - _approach_offset(arm, T[todo], direction, fraction * rc.pregrasp_backoff_m)
+            for arm, T in zip(arms, T_g, strict=True)
+        ]
+        sub = _rows_scene(scene, todo)
+        ik_k = solve_ik(
+            build_ik_problem(arms, T_pre, [q[todo] for q in q_open], sub, local),
+            generator,
+            [x[todo] for x in init],
+        )
+        tg_k = [_rows_targets(tg, todo) for tg in tgs]
+        clear_k = _approach_clear(
+            arms, tg_k, sub, wrist, ik_k, ik_g, todo, rc.path_checks, tol, cfg.ik.kernels
+        )
+        reach_k = ik_k.reachable
+        free_k = torch.ones_like(reach_k)
+        for r in ik_k.arms:
+            free_k &= r.collision_free
+        good = reach_k & free_k & clear_k
+        if ik_p is None:  # the first approach fills every row
+            ik_p, reach, free, clear = ik_k, reach_k, free_k, clear_k
+        else:
+            ik_p = _replace_rows(ik_p, ik_k, todo, good)
+            for v in (reach, free, clear):
+                v[todo[good]] = True
+        todo = todo[~good]
+        if todo.numel() == 0:
+            break
+    if ik_p is None:
+        raise ShapeError("RolloutConfig.approaches must name at least one approach")
+    return ik_p, reach, free, clear
+
+
+def _approach_offset(arm: ArmHand, T: torch.Tensor, direction: str, distance: float) -> torch.Tensor:
+    """(P, 4, 4) to subtract from wrist poses ``T (P, 4, 4)``: the translation ``distance``
+    along the approach ``direction`` (``"palm"``: the palm normal; ``"up"``: world -z, so the
+    pre-grasp is above; ``"palm+up"``: their normalised sum)."""
+    n_palm = torch.as_tensor(palm_normal_wrist(arm.hand), dtype=T.dtype)
+    palm = T[:, :3, :3] @ n_palm  # (P, 3) world palm normal: the approach moves along it
+    down = torch.tensor([0.0, 0.0, -1.0], dtype=T.dtype).expand_as(palm)
+    if direction == "palm":
+        d = palm
+    elif direction == "up":
+        d = down
+    else:  # their sum; straight up where the palm faces up (the sum vanishes)
+        d = palm + down
+        norm = d.norm(dim=1, keepdim=True)
+        d = torch.where(norm > 1e-6, d / norm.clamp_min(1e-12), down)
+    out = torch.zeros_like(T)
+    out[:, :3, 3] = distance * d
+    return out
+
+
+def _rows_scene(scene: SceneGeometry, idx: torch.Tensor) -> SceneGeometry:
+    if scene.T_world_object is None or scene.T_world_object.ndim != 3:
+        return scene
+    return dataclasses.replace(scene, T_world_object=scene.T_world_object[idx])
+
+
+def _rows_targets(tg: ArmTargets, idx: torch.Tensor) -> ArmTargets:
+    return ArmTargets(**{f.name: getattr(tg, f.name)[idx] for f in dataclasses.fields(tg)})
+
+
+def _rows_ik(ik: IKResult, idx: torch.Tensor) -> IKResult:
+    arms = tuple(
+        ArmIKResult(**{f.name: getattr(r, f.name)[idx] for f in dataclasses.fields(r)}) for r in ik.arms
+    )
+    return IKResult(arms, ik.arm_arm_clearance_m[idx], ik.valid[idx], ik.seconds)
+
+
+def _replace_rows(ik: IKResult, new: IKResult, rows: torch.Tensor, use: torch.Tensor) -> IKResult:
+    """``ik`` with rows ``rows[use]`` taken from ``new`` (whose rows are ``rows``)."""
+    dst, src = rows[use], torch.nonzero(use)[:, 0]
+    arms = []
+    for r, q in zip(ik.arms, new.arms, strict=True):
+        fields = {}
+        for f in dataclasses.fields(r):
+            v = getattr(r, f.name).clone()
+            v[dst] = getattr(q, f.name)[src]
+            fields[f.name] = v
+        arms.append(ArmIKResult(**fields))
+    clr, valid = ik.arm_arm_clearance_m.clone(), ik.valid.clone()
+    clr[dst], valid[dst] = new.arm_arm_clearance_m[src], new.valid[src]
+    return IKResult(tuple(arms), clr, valid, ik.seconds + new.seconds)
+
+
+def _approach_clear(
+    arms: Sequence[ArmHand],
+    tgs: Sequence[ArmTargets],
+    scene: SceneGeometry,
+    wrist: Any,
+    ik_p: IKResult,
+    ik_g: IKResult,
+    rows: torch.Tensor,
+    n: int,
+    tol: float,
+    kernels: str,
+) -> torch.Tensor:
+    """(P,) bool: the joint-space approach paths of rows ``rows`` (pre-grasp ``ik_p``, whose
+    rows are ``rows``, to the grasp ``ik_g``) clear the table, the object and the other arm
+    at ``n`` points."""
+    P = rows.shape[0]
+    ok = torch.ones(P, dtype=torch.bool)
+    paths = []
+    g = _rows_ik(ik_g, rows)
+    for h, arm in enumerate(arms):
+        pa = _path_points(ik_p.arms[h].q_arm, g.arms[h].q_arm, n)  # (P, n, 6)
+        paths.append(pa)
+        ev = _evaluate(arm, _expand(tgs[h], n), _repeat_scene(scene, n), wrist, pa.reshape(P * n, 6))
+        ok &= (ev.table.reshape(P, n) >= tol).all(1) & (ev.obj.reshape(P, n) >= tol).all(1)
+    if len(arms) == 2:
+        same = torch.arange(n)[None].expand(P, -1)
+        c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths, strict=True))
+        ok &= (_pair_clearance(c0, c1, same, same, kernels) >= tol).all(1)
+    return ok
 
 
 def concat_plans(plans: Sequence[RolloutPlan]) -> RolloutPlan:

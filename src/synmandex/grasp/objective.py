@@ -17,6 +17,7 @@ by ``E_contact`` and form the contact set of the force-closure surrogate ``Q_sof
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import torch
 
@@ -30,6 +31,7 @@ from synmandex.grasp.energy import (
 from synmandex.grasp.problem import GraspProblem, HandRegions
 from synmandex.grasp.state import GraspState
 from synmandex.grasp.wrench import edge_wrenches
+from synmandex.hands.collision import Capsules, capsule_capsule_distance, capsule_plane_distance
 from synmandex.hands.model import HandFK, HandModel
 from synmandex.objects.sdf import SDFGrid, SDFQuery
 
@@ -176,6 +178,34 @@ def capsule_axis_points(hand: HandModel, fk: HandFK, samples: int) -> tuple[torc
     return pts.reshape(pts.shape[0], -1, 3), r
 
 
+def _mount_distances(problem: GraspProblem, state: GraspState, fks: Sequence[HandFK]) -> torch.Tensor:
+    """(B, K) signed distances of each hand's mount capsules to the other hand's capsules and
+    mount (two hands, :class:`~synmandex.grasp.problem.MountCapsules`)."""
+    caps = [hand.capsules(fk) for hand, fk in zip(problem.opt_hands, fks, strict=True)]
+    posed = [
+        m.posed(hs.T_object_wrist) if m is not None else None
+        for m, hs in zip(problem.mounts, state.hands, strict=True)
+    ]
+    out = []
+    for h in (0, 1):
+        mine, other = posed[h], caps[1 - h]
+        if mine is None:
+            continue
+        a, b, r = mine
+        d = capsule_capsule_distance(
+            a[:, :, None], b[:, :, None], r[:, None], other.a[:, None], other.b[:, None], other.radius[None]
+        )  # (B, M, C_other)
+        out.append(d.flatten(1))
+        theirs = posed[1 - h]
+        if h == 0 and theirs is not None:  # mount-mount once
+            a1, b1, r1 = theirs
+            d = capsule_capsule_distance(
+                a[:, :, None], b[:, :, None], r[:, None], a1[:, None], b1[:, None], r1[None]
+            )
+            out.append(d.flatten(1))
+    return torch.cat(out, 1)
+
+
 def hand_fks(problem: GraspProblem, state: GraspState) -> list[HandFK]:
     """Forward kinematics of every hand in the object frame (joints as given, no limit check)."""
     return [
@@ -253,8 +283,8 @@ def evaluate_energy_and_wrenches(
             obj_in = obj_in + penetration_energy(hand.signed_distance(fk, obj_pts))  # object into hand
         self_c = self_c + margin_energy(hand.self_collision_distance(fk), w.collision_margin_m)
         if problem.table is not None:
-            n = torch.tensor(problem.table.normal, dtype=problem.dtype, device=problem.device)
-            dist = hand.plane_distance(fk, n, problem.table.offset)
+            n_table = torch.tensor(problem.table.normal, dtype=problem.dtype, device=problem.device)
+            dist = hand.plane_distance(fk, n_table, problem.table.offset)
             table_e = table_e + margin_energy(dist, problem.config.energy.table_margin_m)
         rc = region_contacts(
             problem.regions[h], aq.sdf, aq.grad, axis_pts, axis_r, w.capsule_samples, requery=problem.sdf
@@ -266,6 +296,18 @@ def evaluate_energy_and_wrenches(
         m_list.append(act)
         # Soft "in contact" weight: ~1 at the surface, ~0 a centimetre away.
         wt_list.append(torch.sigmoid((soft_m - rc.sdf) / (0.4 * soft_m)))
+        mount = problem.mounts[h] if problem.mounts else None
+        if mount is not None:
+            ma, mb, mr = mount.posed(hs.T_object_wrist)  # (B, M, 3) x 2, (M,)
+            t = torch.linspace(0.0, 1.0, w.capsule_samples, dtype=ma.dtype, device=ma.device)
+            m_pts = (ma[:, :, None] + t[:, None] * (mb - ma)[:, :, None]).flatten(1, 2)  # (B, M*S, 3)
+            m_sdf = sdf_first_order(problem.sdf, m_pts).sdf
+            m_r = mr.repeat_interleave(w.capsule_samples)  # (M*S,)
+            pen = pen + penetration_energy(m_sdf - m_r - w.collision_margin_m)
+            if problem.table is not None:
+                m_caps = Capsules(ma, mb, mr, torch.zeros_like(mr, dtype=torch.long))
+                dist = capsule_plane_distance(m_caps, n_table, problem.table.offset)
+                table_e = table_e + margin_energy(dist, problem.config.energy.table_margin_m)
         ini = init.hands[h]
         reg_w = reg_w + ((hs.t_object_wrist - ini.t_object_wrist) ** 2).sum(-1)
         reg_w = reg_w + 0.01 * ((hs.rot6d_object_wrist - ini.rot6d_object_wrist) ** 2).sum(-1)
@@ -277,6 +319,8 @@ def evaluate_energy_and_wrenches(
     if problem.num_hands == 2:
         d = problem.opt_hands[0].hand_hand_distance(fks[0], problem.opt_hands[1], fks[1])  # (B, C0, C1)
         hh = margin_energy(d.flatten(1), w.collision_margin_m)
+        if problem.mounts:
+            hh = hh + margin_energy(_mount_distances(problem, state, fks), w.collision_margin_m)
     p = torch.cat(p_list, dim=1)  # (B, R_all, 3)
     n_in = torch.cat(n_list, dim=1)
     wr = edge_wrenches(p, n_in, problem.radius, problem.config.gates.mu, 4)  # (B, R_all * 4, 6)

@@ -34,6 +34,42 @@ class TablePlane:
 
 
 @dataclasses.dataclass(frozen=True)
+class MountCapsules:
+    """M capsules of what carries a hand, rigid with its wrist (e.g. the arm links behind the
+    flange), in the hand's **wrist** frame: endpoints ``a``, ``b`` (M, 3), radii ``radius`` (M,).
+
+    The optimiser keeps them out of the object, above the table and clear of the other hand
+    and its mount (:mod:`synmandex.grasp.objective`), so a grasp leaves room for its arm.
+    """
+
+    a: tuple[tuple[float, float, float], ...]
+    b: tuple[tuple[float, float, float], ...]
+    radius: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        M = len(self.radius)
+        if len(self.a) != M or len(self.b) != M or M == 0:
+            raise ConfigError(
+                f"mount capsules need M >= 1 endpoints a, b and radii alike, got {len(self.a)}, "
+                f"{len(self.b)}, {M}"
+            )
+        vals = [v for row in (*self.a, *self.b) for v in row]
+        if any(len(row) != 3 for row in (*self.a, *self.b)) or not np.all(np.isfinite(vals)):
+            raise ConfigError("mount capsule endpoints must be finite 3-vectors")
+        if not all(np.isfinite(r) and r > 0 for r in self.radius):
+            raise ConfigError(f"mount capsule radii must be positive, got {self.radius}")
+
+    def posed(self, T_frame_wrist: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Endpoints (B, M, 3) x 2 and radii (M,) in the frame of ``T_frame_wrist (B, 4, 4)``."""
+        like = T_frame_wrist
+        a = torch.tensor(self.a, dtype=like.dtype, device=like.device)  # (M, 3)
+        b = torch.tensor(self.b, dtype=like.dtype, device=like.device)
+        R, t = T_frame_wrist[:, None, :3, :3], T_frame_wrist[:, None, :3, 3]
+        r = torch.tensor(self.radius, dtype=like.dtype, device=like.device)
+        return (R @ a[None, :, :, None])[..., 0] + t, (R @ b[None, :, :, None])[..., 0] + t, r
+
+
+@dataclasses.dataclass(frozen=True)
 class HandRegions:
     """Contact regions of one hand: candidates grouped by link.
 
@@ -73,6 +109,7 @@ class GraspProblem:
     config: GraspConfig
     device: torch.device
     dtype: torch.dtype
+    mounts: tuple[MountCapsules | None, ...] = ()  # per hand, or () for none
 
     @property
     def num_hands(self) -> int:
@@ -131,6 +168,7 @@ def build_grasp_problem(
     config: GraspConfig | None = None,
     table: TablePlane | None = None,
     device: torch.device | str = "cpu",
+    mounts: Sequence[MountCapsules | None] | None = None,
 ) -> GraspProblem:
     """Precompute the tensors of a grasp problem (build, then :func:`~synmandex.grasp.optimize`).
 
@@ -140,10 +178,14 @@ def build_grasp_problem(
         config: grasp settings.
         table: optional table plane in the object frame.
         device: torch device for every tensor.
+        mounts: optional per hand, the capsules rigid with its wrist that must stay clear
+            (:class:`MountCapsules`, e.g. :meth:`synmandex.arm.robot.ArmHand.mount_capsules`).
     """
     cfg = config or GraspConfig()
     if len(hands) not in (1, 2):
         raise ConfigError(f"a grasp problem takes 1 or 2 hands, got {len(hands)}")
+    if mounts is not None and len(mounts) != len(hands):
+        raise ConfigError(f"mounts needs one entry per hand ({len(hands)}), got {len(mounts)}")
     dev = torch.device(device)
     dtype = torch.float64 if cfg.dtype == "float64" else torch.float32
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -170,4 +212,5 @@ def build_grasp_problem(
         config=cfg,
         device=dev,
         dtype=dtype,
+        mounts=tuple(mounts) if mounts is not None and any(m is not None for m in mounts) else (),
     )

@@ -86,8 +86,10 @@ class GenerateConfig(Config):
     open, ``"auto"`` (default) contact for two hands and open for one (measured: two hands on
     mug, box, bottle, apple 19 -> 37 of 192 admitted with contact, one hand 88 -> 67: the
     partly closed hand slips more often when it closes alone; docs/generate.md).
-    ``hand`` is a hand
-    family: the run uses
+    With ``arm_mounts`` the grasp optimiser also keeps the arm links that move with each
+    wrist (:meth:`~synmandex.arm.robot.ArmHand.mount_capsules`) out of the object, above the
+    table and clear of the other hand, so that two arms fit beside each other (docs/generate.md).
+    ``hand`` is a hand family: the run uses
     ``{hand}_right`` and/or ``{hand}_left`` as ``mode`` asks. ``seed`` and the object's name
     give every random draw (:func:`object_seed`), so an object's entry does not depend on
     which other objects run or in which order.
@@ -101,6 +103,7 @@ class GenerateConfig(Config):
     table: bool = True
     placement_yaws: int = 12
     arm_pregrasp: Literal["auto", "contact", "open"] = "auto"
+    arm_mounts: bool = True
     proposals: ProposalConfig = dataclasses.field(default_factory=ProposalConfig)
     retarget: RetargetConfig = dataclasses.field(default_factory=RetargetConfig)
     grasp: GraspConfig = dataclasses.field(
@@ -116,6 +119,8 @@ class GenerateConfig(Config):
             raise ConfigError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.prior not in PRIORS:
             raise ConfigError(f"prior must be one of {PRIORS}, got {self.prior!r}")
+        if not isinstance(self.arm_mounts, bool):
+            raise ConfigError(f"arm_mounts must be a bool, got {self.arm_mounts!r}")
         if self.arm_pregrasp not in ("auto", "contact", "open"):
             raise ConfigError(f"arm_pregrasp must be 'auto', 'contact' or 'open', got {self.arm_pregrasp!r}")
         if not (isinstance(self.placement_yaws, int) and self.placement_yaws >= 1):

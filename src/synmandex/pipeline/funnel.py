@@ -41,7 +41,7 @@ from synmandex.pipeline.config import GenerateConfig, object_seed
 
 if TYPE_CHECKING:
     from synmandex.arm.rollout import RolloutPlan, RolloutResult
-    from synmandex.grasp.problem import GraspProblem, TablePlane
+    from synmandex.grasp.problem import GraspProblem, MountCapsules, TablePlane
     from synmandex.grasp.state import GraspState
     from synmandex.hands.model import HandModel
     from synmandex.human.prior.model import PriorModel
@@ -68,6 +68,14 @@ def _hands(names: tuple[str, ...]) -> tuple[HandModel, ...]:
 
 
 @functools.lru_cache(maxsize=4)
+def _mounts(cfg: GenerateConfig, hands: Sequence[HandModel]) -> list[MountCapsules | None]:
+    """Per hand, the capsules of its arm that move with the wrist (``cfg.arm_mounts``)."""
+    from synmandex.arm.robot import build_arms
+
+    by_hand = {a.hand.name: a for a in build_arms(cfg.arm_config.layout)}
+    return [by_hand[h.name].mount_capsules() if h.name in by_hand else None for h in hands]
+
+
 def _geort(names: tuple[str, ...]) -> tuple[GeoRTMap, ...]:
     from synmandex.retarget.geort import load_shipped_geort
 
@@ -152,8 +160,9 @@ def _human_proposals(
         from synmandex.pipeline.pairs import composed_proposals
 
         comp = composed_proposals(
-            model, obj, N, pc, hands, gen, T_world_object, cfg.arm_config.layout, cfg.placement_yaws
-        )
+            model, obj, N, pc, hands, gen, T_world_object, cfg.arm_config.layout, cfg.placement_yaws,
+            use_mounts=cfg.arm_mounts,
+        )  # fmt: skip
         draws.append((comp.grasps, scene.human_seed_rows(comp.grasps, sides)))
         score, why, keep = comp.score, comp.why, np.arange(len(comp.score))
         seconds.update(comp.seconds)
@@ -585,7 +594,8 @@ def generate_object(
         lay = cfg.arm_config.layout
         T_wo = table_pose(obj.stable_poses[0].T_table_object, lay.table_height, lay.object_xy)
         table = table_plane(T_wo, lay.table_height) if cfg.table else None
-        problem = build_grasp_problem(list(hands), obj, cfg.grasp, table=table)
+        mounts = _mounts(cfg, hands) if cfg.arm_mounts else None
+        problem = build_grasp_problem(list(hands), obj, cfg.grasp, table=table, mounts=mounts)
         seconds: dict[str, float] = {"prepare": time.perf_counter() - t_start}
         if progress:
             progress("proposals", 0, 1)

@@ -14,8 +14,9 @@ its pairs often put one hand far off or under the table. ``ProposalConfig.pairs 
    one common object heading (:func:`~synmandex.pipeline.scene.heading_scores` per arm,
    summed per heading, best heading), minus the cosine between the directions from the
    object's centre of mass to the two hands (opposite sides preferred); a pair with a
-   keypoint below the table margin or two keypoints of the two hands closer than
-   ``HAND_GAP_M`` is rejected;
+   keypoint below the table margin, two keypoints of the two hands closer than
+   ``HAND_GAP_M``, or an arm's wrist links (:meth:`~synmandex.arm.robot.ArmHand.mount_capsules`)
+   overlapping the other wrist's links or hand keypoints is rejected;
 4. **pairing** (:func:`choose_pairs`): greedily by score, each sample at most once, ties by a
    seeded random key;
 5. a :class:`~synmandex.human.synthesis.HumanGraspSet` of two rows per pair (right, then
@@ -35,10 +36,12 @@ import numpy as np
 import torch
 
 from synmandex.errors import ShapeError
+from synmandex.hands.collision import capsule_capsule_distance, point_segment_distance
 from synmandex.pipeline import scene
 
 if TYPE_CHECKING:
     from synmandex.arm.config import LayoutConfig
+    from synmandex.grasp.problem import MountCapsules
     from synmandex.hands.model import HandModel
     from synmandex.human.prior.model import PriorModel
     from synmandex.human.synthesis import HumanGraspSet
@@ -47,6 +50,8 @@ if TYPE_CHECKING:
 
 #: Two keypoints of the two hands of a pair closer than this reject the pair (metres).
 HAND_GAP_M = 0.03
+#: Keypoints stand for the hand's skin this far around them in :func:`mount_gaps` (metres).
+KEYPOINT_RADIUS_M = 0.01
 #: Weight of the opposite-sides term (minus the cosine between the hands' directions).
 OPPOSITE_WEIGHT = 1.0
 #: The ``pattern`` of a composed pair's rows.
@@ -62,6 +67,7 @@ class PairScores(NamedTuple):
     hand_gap_m: np.ndarray  # (A, C) closest keypoints of the two hands
     opposite_cos: np.ndarray  # (A, C) cosine between the hands' directions from the centre
     yaw: np.ndarray  # (A, C) the common heading of the best reach
+    mount_gap_m: np.ndarray  # (A, C) clearance of the wrist links (inf without mounts)
 
 
 def keypoint_gaps(kp_a: np.ndarray, kp_b: np.ndarray, chunk: int = 64) -> np.ndarray:
@@ -73,6 +79,47 @@ def keypoint_gaps(kp_a: np.ndarray, kp_b: np.ndarray, chunk: int = 64) -> np.nda
         a = torch.as_tensor(kp_a[s : s + chunk], dtype=torch.float64).reshape(1, -1, 3)  # (1, a N, 3)
         d = torch.cdist(a, b)[0].reshape(a.shape[1] // kp_a.shape[1], kp_a.shape[1], C, -1)  # (a, N, C, N)
         out[s : s + chunk] = d.amin(dim=(1, 3)).numpy()
+    return out
+
+
+def mount_gaps(
+    T_right: np.ndarray,
+    T_left: np.ndarray,
+    kp_right: np.ndarray,
+    kp_left: np.ndarray,
+    mounts: Sequence[MountCapsules],
+    chunk: int = 64,
+) -> np.ndarray:
+    """(A, C) clearance of the two arms' wrist links for every pairing: the smallest of
+    mount-mount capsule distances and each mount's distance to the other hand's keypoints
+    (less ``KEYPOINT_RADIUS_M``), all object frame.
+
+    Args:
+        T_right, T_left: (A, 4, 4), (C, 4, 4) robot wrist poses; kp_right, kp_left: (A, N, 3),
+            (C, N, 3) keypoints; mounts: (right, left) :class:`MountCapsules`.
+    """
+    dt = torch.float64
+    m_r = mounts[0].posed(torch.as_tensor(T_right, dtype=dt))  # (A, M, 3) x 2, (M,)
+    m_l = mounts[1].posed(torch.as_tensor(T_left, dtype=dt))  # (C, M, 3) x 2, (M,)
+    k_r, k_l = torch.as_tensor(kp_right, dtype=dt), torch.as_tensor(kp_left, dtype=dt)
+    A, C = T_right.shape[0], T_left.shape[0]
+    out = np.empty((A, C))
+    for s in range(0, A, chunk):
+        ar, br = m_r[0][s : s + chunk, None, :, None], m_r[1][s : s + chunk, None, :, None]  # (a, 1, M, 1, 3)
+        al, bl = m_l[0][None, :, None], m_l[1][None, :, None]  # (1, C, 1, M, 3)
+        d_mm = capsule_capsule_distance(ar, br, m_r[2][:, None], al, bl, m_l[2][None])  # (a, C, M, M)
+        gap = d_mm.flatten(2).amin(2)  # (a, C)
+        # right mount vs left keypoints, left mount vs right keypoints
+        d_rk = point_segment_distance(
+            k_l.reshape(1, -1, 3).expand(ar.shape[0], -1, -1), m_r[0][s : s + chunk], m_r[1][s : s + chunk]
+        )  # (a, C N, M)
+        d_rk = (d_rk - m_r[2]).reshape(ar.shape[0], C, -1).amin(2)
+        d_lk = point_segment_distance(
+            k_r[s : s + chunk].reshape(1, -1, 3).expand(C, -1, -1), m_l[0], m_l[1]
+        )  # (C, a N, M)
+        d_lk = (d_lk - m_l[2]).reshape(C, ar.shape[0], -1).amin(2).T
+        gap = torch.minimum(gap, torch.minimum(d_rk, d_lk) - KEYPOINT_RADIUS_M)
+        out[s : s + chunk] = gap.numpy()
     return out
 
 
@@ -89,6 +136,7 @@ def pair_scores(
     margin_m: float,
     centre: np.ndarray,
     hand_gap_m: float = HAND_GAP_M,
+    mounts: Sequence[MountCapsules] | None = None,
 ) -> PairScores:
     """Rate every pairing of A right and C left hands in the scene (module docstring, step 3).
 
@@ -103,6 +151,8 @@ def pair_scores(
         margin_m: the clearance every keypoint needs above the table.
         centre: (3,) the object's centre, object frame.
         hand_gap_m: two keypoints of the two hands closer than this reject the pair.
+        mounts: optional (right, left) wrist links of the arms; an overlap (:func:`mount_gaps`
+            below 0) rejects the pair.
 
     Steps: (1) per hand, the lowest keypoint above the table and the world z of its forearm
     (:func:`~synmandex.pipeline.scene.hand_heights`, ``forearm_heights``); (2) per arm and
@@ -134,9 +184,12 @@ def pair_scores(
     v = v / np.linalg.norm(v, axis=-1, keepdims=True).clip(min=1e-9)
     cos = u @ v.T  # (A, C)
     min_height = np.minimum(h_r[:, None], h_l[None, :])  # (A, C)
-    rejected = (min_height < margin_m) | (gap < hand_gap_m)
+    m_gap = (
+        np.full((A, C), np.inf) if mounts is None else mount_gaps(T_right, T_left, kp_right, kp_left, mounts)
+    )
+    rejected = (min_height < margin_m) | (gap < hand_gap_m) | (m_gap < 0.0)
     score = f_r[:, None] + f_l[None, :] + reach - OPPOSITE_WEIGHT * cos - scene.REJECT_PENALTY * rejected
-    return PairScores(score, rejected, min_height, gap, cos, yaws[best])
+    return PairScores(score, rejected, min_height, gap, cos, yaws[best], m_gap)
 
 
 def choose_pairs(score: np.ndarray, n: int, generator: torch.Generator) -> np.ndarray:
@@ -202,13 +255,15 @@ def composed_proposals(
     T_world_object: np.ndarray,
     layout: LayoutConfig,
     n_yaws: int,
+    use_mounts: bool = True,
 ) -> ComposedProposals:
     """``n`` pairs composed from ``cfg.oversample x n`` right and as many mirrored left hands.
 
     The steps of the module docstring; every draw (right samples, left samples, the tie key)
     comes from ``generator`` in that order. ``hands`` are the run's robot hands (one right,
     one left) whose open keypoint frames place the robot wrists
-    (:func:`~synmandex.pipeline.scene.robot_wrist_from_keypoints`).
+    (:func:`~synmandex.pipeline.scene.robot_wrist_from_keypoints`); ``use_mounts`` rejects
+    pairs whose arms' wrist links overlap (``GenerateConfig.arm_mounts``).
     """
     from synmandex.arm.robot import build_arms
     from synmandex.human.prior.pregrasp import ProjectConfig, sample_left_by_mirroring, sample_pregrasps
@@ -230,18 +285,35 @@ def composed_proposals(
     centre = np.asarray(obj.mass.com_object, dtype=np.float64)
     sides = [a.hand.side for a in arms]
     margin = cfg.table_margin_m
+    arm_by_side = {a.hand.side: a for a in arms}
+    mounts = (
+        (arm_by_side["right"].mount_capsules(), arm_by_side["left"].mount_capsules()) if use_mounts else None
+    )
     s = pair_scores(
-        kp_r, kp_l, T_r, T_l, T_world_object, layout.table_height, arms, sides, n_yaws, margin, centre
+        kp_r,
+        kp_l,
+        T_r,
+        T_l,
+        T_world_object,
+        layout.table_height,
+        arms,
+        sides,
+        n_yaws,
+        margin,
+        centre,
+        mounts=mounts,
     )
     chosen = choose_pairs(s.score, n, generator)  # (k, 2)
     i, j = chosen[:, 0], chosen[:, 1]
     why = []
-    for h, gap in zip(s.min_height_m[i, j], s.hand_gap_m[i, j], strict=True):
+    for h, gap, m_gap in zip(s.min_height_m[i, j], s.hand_gap_m[i, j], s.mount_gap_m[i, j], strict=True):
         if h < margin:
             why.append(f"scene: a keypoint {h * 1000:.0f} mm above the table (need {margin * 1000:.0f} mm)")
         elif gap < HAND_GAP_M:
             need = HAND_GAP_M * 1000
             why.append(f"pair: keypoints of the two hands {gap * 1000:.0f} mm apart (need {need:.0f} mm)")
+        elif m_gap < 0.0:
+            why.append(f"pair: the arms' wrist links overlap by {-m_gap * 1000:.0f} mm")
         else:
             why.append("")
     seconds = {"prior": t1 - t0, "scene": time.perf_counter() - t1}
