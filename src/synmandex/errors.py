@@ -61,6 +61,15 @@ class DatasetMismatchError(DatasetError):
     """An existing dataset was written with another run configuration (meta hash)."""
 
 
+class DatasetCorruptError(DatasetError):
+    """Stored objects no longer match what was committed (a deleted, truncated or edited file)
+    or hold impossible values; ``problems`` lists each one, naming the object and array."""
+
+    def __init__(self, message: str, problems: Sequence[str]) -> None:
+        self.problems = tuple(problems)
+        super().__init__(message)
+
+
 class SimulationError(SynmandexError, RuntimeError):
     """A simulation could not be built or became unstable."""
 

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -57,6 +59,16 @@ def make_entry(
     pose7 = np.zeros((steps, 7))
     pose7[:, :3] = T_world_object[:3, 3] + rng.normal(0, 0.01, (steps, 3))
     pose7[:, 3] = 1.0
+    p_lift = PHASES.index("lift")
+    for q in range(k):  # the object rises 15 cm over the lift phase and stays up through the hold
+        a, b = int(offsets[q]), int(offsets[q + 1])
+        up = np.clip(
+            (np.arange(b - a) - phases[q, p_lift, 0] + 1)
+            / max(1, phases[q, p_lift, 1] - phases[q, p_lift, 0]),
+            0,
+            1,
+        )
+        pose7[a:b, 2] += 0.15 * up
     reasons = {"": "", "fc": "Q_FC = -0.01 <= 0", "stable": "dropped in direction -z"}
     return ObjectEntry(
         name=name,
@@ -143,3 +155,11 @@ def make_posed_entry(
         T_object_wrist_grasp=Tw,
         q_grasp=np.full_like(e.q_grasp, 0.3),
     )
+
+
+def strip_seals(run: Path) -> None:
+    """Make ``run``'s store look written before seals existed (no ``checksums`` attribute)."""
+    for doc in (run / "dataset.zarr").rglob("zarr.json"):
+        body = json.loads(doc.read_text())
+        if body.get("attributes", {}).pop("checksums", None) is not None:
+            doc.write_text(json.dumps(body))

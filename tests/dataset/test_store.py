@@ -16,7 +16,14 @@ import numpy as np
 import pytest
 
 from synmandex.dataset import DatasetWriter, check_entry, meta_hash, open_dataset, validate_dataset
-from synmandex.errors import AssetNotFoundError, ConfigError, DatasetError, DatasetMismatchError, ShapeError
+from synmandex.errors import (
+    AssetNotFoundError,
+    ConfigError,
+    DatasetCorruptError,
+    DatasetError,
+    DatasetMismatchError,
+    ShapeError,
+)
 
 from .synthetic import LABELS, assert_entries_equal, make_entry
 
@@ -188,8 +195,10 @@ def test_typed_errors_for_bad_stores(tmp_path: Path) -> None:
     root.write_text(json.dumps(meta))
     shutil.rmtree(tmp_path / "dataset.zarr" / "objects" / "mug" / "q_grasp")
     ds = open_dataset(tmp_path)
-    with pytest.raises(DatasetError, match="missing array 'q_grasp'"):
+    with pytest.raises(DatasetCorruptError, match="mug: array 'q_grasp' is missing"):
         ds.entry("mug")
+    with pytest.raises(DatasetError, match="missing array 'q_grasp'"):
+        ds.entry("mug", verify=False)
     with pytest.raises(DatasetError, match="no object 'cup'; objects: mug"):
         ds.entry("cup")
 

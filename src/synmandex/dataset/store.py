@@ -13,6 +13,12 @@ a hidden sibling ``objects/.tmp-<name>-<pid>``, flushes it to disk and renames i
 so a reader (and :meth:`DatasetWriter.finished`) sees an object whole or not at all. Hidden
 entries (``.tmp-*``, ``.old-*``) left by a killed writer are never objects and are removed
 when the next writer opens the store.
+
+Before the rename each object group is sealed (:mod:`synmandex.dataset.integrity`): the
+SHA-256 of every file under it and of its attributes, in its ``checksums`` attribute; the root
+group is sealed when the store is created. Readers check seals where it is cheap (the
+attributes behind :meth:`Dataset.summary` and :meth:`Dataset.provenance`), a reopening writer
+checks every committed object's, and :func:`synmandex.dataset.validate_dataset` checks all.
 """
 
 from __future__ import annotations
@@ -24,19 +30,28 @@ import hashlib
 import json
 import os
 import shutil
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
 import numpy as np
 
+from synmandex.dataset.integrity import SEAL_ATTR, check_seal, make_seal, read_node_doc
 from synmandex.dataset.rates import FunnelRates, funnel_rates
 from synmandex.dataset.schema import FAILURE_LABELS, SCHEMA_VERSION, ObjectEntry, check_entry, funnel_counts
-from synmandex.errors import AssetNotFoundError, ConfigError, DatasetError, DatasetMismatchError
+from synmandex.errors import (
+    AssetNotFoundError,
+    ConfigError,
+    DatasetCorruptError,
+    DatasetError,
+    DatasetMismatchError,
+)
 
 __all__ = [
     "ARRAY_FIELDS",
+    "OBJECT_ATTRS",
+    "ROOT_ATTRS",
     "STORE_NAME",
     "Dataset",
     "DatasetWriter",
@@ -118,19 +133,77 @@ def _write_array(group: Any, name: str, a: np.ndarray, chunk0: int) -> None:
             z[...] = a
 
 
-def _read_array(group: Any, name: str, where: str) -> np.ndarray:
+def _read_arrays(path: Path, names: Sequence[str], where: str) -> dict[str, np.ndarray]:
+    """Arrays ``names`` (``"q_grasp"``, ``"metrics/g1"``) of the group at ``path``, read
+    concurrently (one round trip through zarr's event loop instead of one per array), each in
+    the numpy dtype it was written with (the ``numpy_dtype`` attribute of string arrays).
+
+    Raises:
+        DatasetError: the group does not open, or an array is missing or any of its files
+            cannot be read or decoded (a truncated or edited chunk: zarr's codec error, named
+            with the array); the first in ``names`` order.
+    """
+    import asyncio
+
+    import zarr.api.asynchronous as zarr_async
+    from zarr.core.sync import sync
+
+    async def one(g: Any, name: str) -> np.ndarray:
+        try:
+            z = await g.getitem(name)
+        except KeyError:
+            raise DatasetError(f"{where}: missing array {name!r}") from None
+        except Exception as exc:
+            raise DatasetError(f"{where}: array {name!r} metadata cannot be read ({_why(exc)})") from exc
+        try:
+            a = np.asarray(await z.getitem(...))
+            saved = z.attrs.get("numpy_dtype")
+            return a.astype(np.dtype(saved)) if saved is not None else a
+        except Exception as exc:  # zstd / blosc / JSON errors of a damaged chunk
+            raise DatasetError(f"{where}: array {name!r} cannot be read ({_why(exc)})") from exc
+
+    async def every() -> list[np.ndarray | BaseException]:
+        g = await zarr_async.open_group(store=str(path), mode="r", zarr_format=3)
+        return list(await asyncio.gather(*(one(g, n) for n in names), return_exceptions=True))
+
     try:
-        z = group[name]
-    except KeyError:
-        raise DatasetError(f"{where}: missing array {name!r}") from None
-    a = np.asarray(z[...])
-    saved = z.attrs.get("numpy_dtype")
-    if saved is not None:
-        a = a.astype(np.dtype(saved))
-    return a
+        got = sync(every())
+    except Exception as exc:
+        raise DatasetError(f"{path}: not a readable zarr v3 object group ({_why(exc)})") from exc
+    for value in got:
+        if isinstance(value, BaseException):
+            raise value
+    return {n: v for n, v in zip(names, got, strict=True) if isinstance(v, np.ndarray)}
 
 
-def _summary(e: ObjectEntry) -> dict[str, Any]:
+def corrupt_error(what: str, problems: Sequence[str]) -> DatasetCorruptError:
+    """A :class:`DatasetCorruptError` saying ``what`` is damaged, with the first five problems
+    and a pointer to ``synmandex dataset validate``."""
+    more = f" (and {len(problems) - 5} more)" if len(problems) > 5 else ""
+    return DatasetCorruptError(
+        f"{what}: {'; '.join(problems[:5])}{more}; `synmandex dataset validate` lists every problem",
+        problems,
+    )
+
+
+def _why(exc: BaseException) -> str:
+    """An exception as ``Type: message`` on one line."""
+    text = " ".join(str(exc).split()) or "no message"
+    return f"{type(exc).__name__}: {text[:300]}"
+
+
+def _open_group(path: Path, what: str) -> Any:
+    """The zarr v3 group at ``path``, read-only; :class:`DatasetError` naming ``what`` if not."""
+    import zarr
+
+    try:
+        return zarr.open_group(store=str(path), mode="r", zarr_format=3)
+    except Exception as exc:  # FileNotFoundError, ValueError, JSON or pydantic-like errors
+        raise DatasetError(f"{path}: not a readable zarr v3 {what} ({_why(exc)})") from exc
+
+
+def commit_summary(e: ObjectEntry) -> dict[str, Any]:
+    """The counts recorded with an object at commit (its ``summary`` attribute)."""
     labels = e.first_failed.tolist()
     return {
         "n": e.n,
@@ -167,9 +240,10 @@ def _write_group(path: Path, e: ObjectEntry) -> None:
             "region_names": [list(x) for x in e.region_names],
             "metric_names": list(e.metrics),
             "provenance": json.loads(json.dumps(dict(e.provenance), allow_nan=False)),
-            "summary": _summary(e),
+            "summary": commit_summary(e),
         }
     )
+    g.attrs[SEAL_ATTR] = make_seal(path)  # last: it hashes everything written above
 
 
 def _attrs(node: Any) -> dict[str, Any]:
@@ -182,20 +256,23 @@ def _tuple2(x: Any) -> tuple[tuple[str, ...], ...]:
     return tuple(tuple(str(s) for s in names) for names in x)
 
 
+#: The attributes of an object group (``checksums``: its seal, absent in older stores).
+OBJECT_ATTRS = (
+    "schema_version", "name", "source", "hands", "joint_names", "region_names", "metric_names",
+    "provenance", "summary", SEAL_ATTR,
+)  # fmt: skip
+
+
 def read_group(path: Path, check: bool = True) -> ObjectEntry:
-    """The :class:`ObjectEntry` stored in one object group folder.
+    """The :class:`ObjectEntry` stored in one object group folder (its seal is not checked
+    here: :func:`object_seal_problems`).
 
     Raises:
-        DatasetError: a missing group, array or attribute, or (``check``) an entry that fails
-            :func:`check_entry`.
+        DatasetError: a missing or unreadable group, array or attribute (a damaged chunk
+            included), or (``check``) an entry that fails :func:`check_entry`.
     """
-    import zarr
-
     where = str(path)
-    try:
-        g = zarr.open_group(store=str(path), mode="r", zarr_format=3)
-    except (FileNotFoundError, ValueError) as exc:
-        raise DatasetError(f"{where}: not a zarr v3 object group ({exc})") from exc
+    g = _open_group(path, "object group")
     attrs = _attrs(g)
     need = ("schema_version", "name", "source", "hands", "joint_names", "region_names", "metric_names")
     missing = [k for k in (*need, "provenance") if k not in attrs]
@@ -206,22 +283,26 @@ def read_group(path: Path, check: bool = True) -> ObjectEntry:
             f"{where}: object written with schema version {attrs['schema_version']}, "
             f"this synmandex reads version {SCHEMA_VERSION}"
         )
-    arrays = {f: _read_array(g, f, where) for f in ARRAY_FIELDS}
+    _metrics_group(g, where)
+    names = attrs["metric_names"]
+    if not isinstance(names, list) or not all(isinstance(k, str) for k in names):
+        raise DatasetError(f"{where}: attribute 'metric_names' is not a list of names: {names!r}")
+    read = _read_arrays(path, [*ARRAY_FIELDS, *(f"{METRICS}/{k}" for k in names)], where)
+    arrays = {f: read[f] for f in ARRAY_FIELDS}
+    metrics = {k: read[f"{METRICS}/{k}"] for k in names}
     try:
-        mg = g[METRICS]
-    except KeyError:
-        raise DatasetError(f"{where}: missing group {METRICS!r}") from None
-    metrics = {k: _read_array(mg, k, f"{where}/{METRICS}") for k in attrs["metric_names"]}
-    e = ObjectEntry(
-        name=str(attrs["name"]),
-        source=str(attrs["source"]),
-        hands=tuple(str(h) for h in attrs["hands"]),
-        joint_names=_tuple2(attrs["joint_names"]),
-        region_names=_tuple2(attrs["region_names"]),
-        metrics=metrics,
-        provenance=dict(attrs["provenance"]),
-        **arrays,
-    )
+        e = ObjectEntry(
+            name=str(attrs["name"]),
+            source=str(attrs["source"]),
+            hands=tuple(str(h) for h in attrs["hands"]),
+            joint_names=_tuple2(attrs["joint_names"]),
+            region_names=_tuple2(attrs["region_names"]),
+            metrics=metrics,
+            provenance=dict(attrs["provenance"]),
+            **arrays,
+        )
+    except (TypeError, ValueError, AttributeError) as exc:  # attributes of the wrong JSON type
+        raise DatasetError(f"{where}: object group attributes of the wrong type ({_why(exc)})") from exc
     if check:
         try:
             check_entry(e)
@@ -230,12 +311,47 @@ def read_group(path: Path, check: bool = True) -> ObjectEntry:
     return e
 
 
+def _metrics_group(g: Any, where: str) -> Any:
+    try:
+        return g[METRICS]
+    except KeyError:
+        raise DatasetError(f"{where}: missing group {METRICS!r}") from None
+    except Exception as exc:
+        raise DatasetError(f"{where}: group {METRICS!r} cannot be read ({_why(exc)})") from exc
+
+
+def object_seal_problems(path: Path, where: str) -> list[str] | None:
+    """What in object group ``path`` no longer matches its seal (:func:`check_seal`, every file
+    under the group); ``None`` when the group carries no seal (a store written before seals).
+
+    A group whose ``zarr.json`` cannot be read gives that one problem; one without a seal but
+    with attributes other than :data:`OBJECT_ATTRS` (a damaged seal key) is a problem too.
+    """
+    try:
+        doc = read_node_doc(path)
+    except (OSError, ValueError) as exc:
+        return [f"{where}: object group zarr.json cannot be read ({_why(exc)})"]
+    attrs = doc.get("attributes")
+    if not isinstance(attrs, dict):
+        return [f"{where}: object group zarr.json has no attributes"]
+    if SEAL_ATTR in attrs:
+        return check_seal(path, doc, where, groups=(METRICS,))
+    unknown = sorted(set(attrs) - set(OBJECT_ATTRS))
+    if unknown:
+        return [f"{where}: no {SEAL_ATTR!r} attribute but unknown attribute(s) {unknown} (a damaged seal?)"]
+    return None
+
+
 def _hidden(p: Path) -> bool:
     return p.name.startswith(".")
 
 
 #: The root attributes every store synmandex writes carries (any schema version).
 _ROOT_ATTRS = ("schema_version", "meta_hash", "meta")
+#: Every root attribute synmandex writes (``checksums``: the root's seal, absent in older stores).
+ROOT_ATTRS = ("schema_version", "package_version", "meta_hash", "meta", SEAL_ATTR)
+#: The files under the root that its seal covers (the object groups seal themselves).
+_ROOT_SEALED = (f"{OBJECTS}/zarr.json",)
 
 
 def _foreign_store_reason(path: Path) -> str | None:
@@ -279,27 +395,30 @@ def _foreign_store_reason(path: Path) -> str | None:
 class Dataset:
     """A run's dataset opened for reading (:func:`open_dataset`).
 
+    Reads check the seals (:mod:`synmandex.dataset.integrity`) of what they read and raise
+    :class:`DatasetCorruptError` naming the object and array when a file no longer matches:
+    :meth:`entry` every file of the object, :meth:`summary` and :meth:`provenance` its
+    attributes, :meth:`admitted` and :meth:`rates` the arrays they read. Objects of a store
+    written before seals carry none and are read unchecked.
+
     Attributes:
         run_dir: the run folder; ``path`` the ``dataset.zarr`` store inside it.
         schema_version, package_version, meta_hash: from the root attributes.
         meta: the run's meta dict as the writer was given it (config, hands, mode, prior).
+        sealed: whether the root carries a seal (every store written since seals existed); in
+            such a store an object without a seal is damaged.
         objects: names of the objects committed when it was opened, sorted (half-written ones
             never appear).
     """
 
     def __init__(self, run_dir: str | Path) -> None:
-        import zarr
-
         self.run_dir = Path(run_dir)
         self.path = self.run_dir / STORE_NAME
         if not self.run_dir.is_dir():
             raise AssetNotFoundError(f"run folder not found: {self.run_dir}")
         if not (self.path / "zarr.json").is_file():
             raise DatasetError(f"{self.run_dir}: no dataset (expected a zarr v3 store at {self.path})")
-        try:
-            root = zarr.open_group(store=str(self.path), mode="r", zarr_format=3)
-        except (FileNotFoundError, ValueError) as exc:
-            raise DatasetError(f"{self.path}: not a zarr v3 group ({exc})") from exc
+        root = _open_group(self.path, "root group")
         attrs = _attrs(root)
         version = attrs.get("schema_version")
         if version != SCHEMA_VERSION:
@@ -310,7 +429,12 @@ class Dataset:
         self.schema_version = int(version)
         self.package_version = str(attrs.get("package_version", ""))
         self.meta_hash = str(attrs.get("meta_hash", ""))
-        self.meta: dict[str, Any] = dict(attrs.get("meta", {}))
+        meta = attrs.get("meta", {})
+        if not isinstance(meta, dict):
+            raise DatasetError(f"{self.path}: root attribute 'meta' is a {type(meta).__name__}, not a dict")
+        self.meta: dict[str, Any] = dict(meta)
+        self.sealed = SEAL_ATTR in attrs
+        self._root_attr_keys = tuple(attrs)
         folder = self.path / OBJECTS
         found = [] if not folder.is_dir() else sorted(
             p.name for p in folder.iterdir() if p.is_dir() and not _hidden(p)
@@ -320,6 +444,58 @@ class Dataset:
             sorted(p.name for p in folder.iterdir() if _hidden(p)) if folder.is_dir() else ()
         )
 
+    def root_problems(self) -> list[str]:
+        """What is wrong with the root: its seal (attributes and ``objects/zarr.json``), a
+        ``meta_hash`` that is not the hash of ``meta``, unknown attributes beside no seal."""
+        where = str(self.path)
+        out = []
+        if self.sealed:
+            try:
+                doc = read_node_doc(self.path)
+                out += check_seal(self.path, doc, f"{where} (root)", scope="listed", groups=(OBJECTS,))
+            except (OSError, ValueError) as exc:
+                out.append(f"{where}: root zarr.json cannot be read ({_why(exc)})")
+        else:
+            unknown = sorted(set(self._root_attr_keys) - set(ROOT_ATTRS))
+            if unknown:
+                out.append(f"{where}: root has no {SEAL_ATTR!r} attribute but unknown attribute(s) {unknown}")
+            if not (self.path / OBJECTS / "zarr.json").is_file():
+                out.append(f"{where}: group {OBJECTS!r} has no zarr.json")
+        try:
+            got = meta_hash(self.meta)
+        except ConfigError as exc:
+            got = f"unhashable ({exc})"
+        if got != self.meta_hash:
+            out.append(f"{where}: root meta_hash {self.meta_hash!r} is not the hash of its meta ({got!r})")
+        return out
+
+    def seal_problems(self, name: str, under: Sequence[str] | None = None) -> list[str] | None:
+        """What in object ``name`` no longer matches its seal (every file, or those of the
+        nodes ``under``); ``None`` when it has no seal and the root has none either (a store
+        written before seals), ``[...]`` naming the missing seal when the root has one."""
+        path = self._group(name)
+        if under is None:
+            found = object_seal_problems(path, name)
+        else:
+            try:
+                doc = read_node_doc(path)
+            except (OSError, ValueError) as exc:
+                return [f"{name}: object group zarr.json cannot be read ({_why(exc)})"]
+            attrs = doc.get("attributes")
+            found = (
+                check_seal(path, doc, name, under=under)
+                if isinstance(attrs, dict) and SEAL_ATTR in attrs
+                else None
+            )
+        if found is None and self.sealed:
+            return [f"{name}: object group has no {SEAL_ATTR!r} attribute, but the store's root is sealed"]
+        return found
+
+    def _verify(self, name: str, under: Sequence[str] | None = None) -> None:
+        problems = self.seal_problems(name, under)
+        if problems:
+            raise corrupt_error(f"{self.path}: object {name!r} is damaged", problems)
+
     def _group(self, name: str) -> Path:
         if name not in self.objects:
             raise DatasetError(
@@ -327,51 +503,65 @@ class Dataset:
             )
         return self.path / OBJECTS / name
 
-    def entry(self, name: str, check: bool = True) -> ObjectEntry:
-        """Object ``name``'s entry, arrays and dtypes exactly as written."""
+    def entry(self, name: str, check: bool = True, verify: bool = True) -> ObjectEntry:
+        """Object ``name``'s entry, arrays and dtypes exactly as written.
+
+        Args:
+            check: run :func:`check_entry` on it.
+            verify: check the object's seal first (every file hashed).
+
+        Raises:
+            DatasetCorruptError: ``verify`` and a file no longer matches the seal.
+            DatasetError: a missing or unreadable array or attribute, or a failed ``check``.
+        """
+        if verify:
+            self._verify(name)
         return read_group(self._group(name), check=check)
 
     def admitted(self, name: str) -> np.ndarray:
         """(N,) bool: which candidates of ``name`` were admitted (reads one array)."""
-        import zarr
-
-        g = zarr.open_group(store=str(self._group(name)), mode="r", zarr_format=3)
-        return np.asarray(_read_array(g, "first_failed", str(self._group(name))) == "", dtype=bool)
+        self._verify(name, under=("first_failed",))
+        labels = _read_arrays(self._group(name), ["first_failed"], str(self._group(name)))["first_failed"]
+        return np.asarray(labels == "", dtype=bool)
 
     def rates(self, name: str) -> FunnelRates:
         """Object ``name``'s :class:`~synmandex.dataset.rates.FunnelRates` (reads ``first_failed``
         and ``metrics/g1`` only)."""
-        import zarr
+        g1 = f"{METRICS}/g1"
+        self._verify(name, under=("first_failed", g1))
+        read = _read_arrays(self._group(name), ["first_failed", g1], str(self._group(name)))
+        return funnel_rates(read["first_failed"], read[g1])
 
-        where = str(self._group(name))
-        g = zarr.open_group(store=where, mode="r", zarr_format=3)
+    def _object_attrs(self, name: str, key: str) -> Any:
+        """Attribute ``key`` of object ``name``, after checking the attributes against the seal."""
+        path = self._group(name)
         try:
-            mg = g[METRICS]
-        except KeyError:
-            raise DatasetError(f"{where}: missing group {METRICS!r}") from None
-        return funnel_rates(
-            _read_array(g, "first_failed", where), _read_array(mg, "g1", f"{where}/{METRICS}")
-        )
+            doc = read_node_doc(path)
+        except (OSError, ValueError) as exc:
+            raise DatasetError(f"{path}: object group zarr.json cannot be read ({_why(exc)})") from exc
+        attrs = doc.get("attributes")
+        if not isinstance(attrs, dict):
+            raise DatasetError(f"{path}: object group zarr.json has no attributes")
+        if SEAL_ATTR in attrs or self.sealed:
+            self._verify(name, under=())
+        if key not in attrs:
+            raise DatasetError(f"{path}: object group lacks attribute {key!r}")
+        return attrs[key]
 
     def provenance(self, name: str) -> dict[str, Any]:
         """Object ``name``'s ``provenance`` attribute, read without the arrays."""
-        import zarr
-
-        g = zarr.open_group(store=str(self._group(name)), mode="r", zarr_format=3)
-        if "provenance" not in g.attrs:
-            raise DatasetError(f"{self._group(name)}: object group lacks attribute 'provenance'")
-        return dict(_attrs(g)["provenance"])
+        value = self._object_attrs(name, "provenance")
+        if not isinstance(value, dict):
+            raise DatasetError(f"{self._group(name)}: attribute 'provenance' is not a dict")
+        return dict(value)
 
     def summary(self, name: str) -> dict[str, Any]:
         """The counts recorded at commit (``n``, ``admitted``, ``funnel``, ``failures``,
         ``rollouts``, ``steps``), read without the arrays."""
-        import zarr
-
-        g = zarr.open_group(store=str(self._group(name)), mode="r", zarr_format=3)
-        if "summary" not in g.attrs:
-            raise DatasetError(f"{self._group(name)}: object group lacks attribute 'summary'")
-        summary: dict[str, Any] = _attrs(g)["summary"]
-        return summary
+        value = self._object_attrs(name, "summary")
+        if not isinstance(value, dict):
+            raise DatasetError(f"{self._group(name)}: attribute 'summary' is not a dict")
+        return dict(value)
 
     def __len__(self) -> int:
         return len(self.objects)
@@ -380,7 +570,7 @@ class Dataset:
         return name in self.objects
 
     def __iter__(self) -> Iterator[ObjectEntry]:
-        """Entries in name order."""
+        """Entries in name order (each verified against its seal)."""
         for name in self.objects:
             yield self.entry(name)
 
@@ -410,10 +600,15 @@ class DatasetWriter:
         overwrite: on a meta mismatch, delete the existing dataset and start an empty one.
         fsync: flush each object's files to disk before its commit rename, so that a commit
             survives a power loss too (a killed process needs no flush: the rename suffices).
+        verify: on reopening a store, check the root's and every committed object's seal
+            (every file hashed; an object of an older store without a seal is read and
+            checked instead), so that resuming never builds on damaged data.
 
     Raises:
         ConfigError: ``meta`` is not JSON-serialisable.
         DatasetMismatchError: the existing dataset has another meta.
+        DatasetCorruptError: ``verify`` and the reopened store's committed data is damaged
+            (the problems are listed, naming object and array); nothing is written.
         DatasetError: another writer holds the lock, the store has another schema version, or
             ``dataset.zarr`` exists and is not a store synmandex wrote
             (:func:`_foreign_store_reason`: someone's files, a lost root ``zarr.json``); such a
@@ -421,12 +616,18 @@ class DatasetWriter:
     """
 
     def __init__(
-        self, run_dir: str | Path, meta: Mapping[str, Any], overwrite: bool = False, fsync: bool = True
+        self,
+        run_dir: str | Path,
+        meta: Mapping[str, Any],
+        overwrite: bool = False,
+        fsync: bool = True,
+        verify: bool = True,
     ) -> None:
         if not isinstance(meta, Mapping):
             raise ConfigError(f"dataset meta must be a dict, got {type(meta).__name__}")
         self._lock: int | None = None
         self.fsync = fsync
+        self.verify = verify
         self.run_dir = Path(run_dir)
         self.path = self.run_dir / STORE_NAME
         self.meta = json.loads(_canonical(meta))
@@ -460,8 +661,7 @@ class DatasetWriter:
                 "or not); move it aside or choose another run folder"
             )
         if (self.path / "zarr.json").is_file():
-            root = zarr.open_group(store=str(self.path), mode="r", zarr_format=3)
-            attrs = _attrs(root)
+            attrs = _attrs(_open_group(self.path, "root group"))
             if attrs.get("schema_version") != SCHEMA_VERSION:
                 if not overwrite:
                     raise DatasetError(
@@ -470,6 +670,8 @@ class DatasetWriter:
                     )
             elif attrs.get("meta_hash") == self.meta_hash:
                 self._clean_hidden()
+                if self.verify:
+                    self._verify_committed()
                 return
             elif not overwrite:
                 old = attrs.get("meta", {})
@@ -491,6 +693,28 @@ class DatasetWriter:
                 "meta": self.meta,
             }
         )
+        root.attrs[SEAL_ATTR] = make_seal(self.path, only=_ROOT_SEALED)
+
+    def _verify_committed(self) -> None:
+        """Raise :class:`DatasetCorruptError` when the root or a committed object no longer
+        matches its seal (objects without one, of an older store, are read and checked)."""
+        ds = Dataset(self.run_dir)
+        problems = ds.root_problems()
+        for name in ds.objects:
+            found = ds.seal_problems(name)
+            if found is None:  # written before seals: the entry must at least read and check
+                try:
+                    read_group(ds.path / OBJECTS / name, check=True)
+                    found = []
+                except DatasetError as exc:
+                    found = [str(exc)]
+            problems += found
+        if problems:
+            raise corrupt_error(
+                f"{self.path}: the committed data is damaged, refused (nothing was written; delete a "
+                "damaged objects/<name> folder to have it generated again)",
+                problems,
+            )
 
     def _clean_hidden(self) -> None:
         folder = self.path / OBJECTS
