@@ -14,7 +14,7 @@ from synmandex.cli import main
 from synmandex.dataset import DatasetWriter, funnel_counts, open_dataset, validate_dataset
 from synmandex.errors import AssetNotFoundError
 
-from .synthetic import make_entry
+from .synthetic import make_entry, strip_seals
 
 META = {"hands": ["xhand_right", "xhand_left"], "mode": "bimanual", "prior": "human", "config": {}}
 
@@ -61,24 +61,26 @@ def test_funnel_mismatch_in_report(run: Path) -> None:
 
 def test_deleted_array(run: Path) -> None:
     shutil.rmtree(run / "dataset.zarr" / "objects" / "cup" / "traj_q_hand")
-    (problem,) = validate_dataset(run)
-    assert "missing array 'traj_q_hand'" in problem
-    assert "cup" in problem
+    seal, read = validate_dataset(run)
+    assert seal == "cup: array 'traj_q_hand' is missing (all its files deleted since commit)"
+    assert "missing array 'traj_q_hand'" in read
+    assert "cup" in read
 
 
 def test_wrong_shape(run: Path) -> None:
     g = _group(run, "mug")
     g.create_array("q_grasp", data=np.zeros((5, 2, 11)), overwrite=True)
-    (problem,) = validate_dataset(run)
-    assert "q_grasp" in problem
-    assert "(5, 2, 11)" in problem
+    problems = validate_dataset(run)
+    assert "mug: array 'q_grasp' metadata zarr.json changed since commit (SHA-256 mismatch)" in problems
+    assert any("q_grasp" in p and "(5, 2, 11)" in p for p in problems)
 
 
 def test_bad_label(run: Path) -> None:
     g = _group(run, "mug")
     g["first_failed"][1] = "exploded"
-    (problem,) = validate_dataset(run)
-    assert "unknown failure labels ['exploded']" in problem
+    problems = validate_dataset(run)
+    assert "mug: array 'first_failed' chunk c/0 changed since commit (SHA-256 mismatch)" in problems
+    assert any("unknown failure labels ['exploded']" in p for p in problems)
 
 
 def test_admitted_needs_finite_metrics_and_a_trajectory(tmp_path: Path) -> None:
@@ -107,6 +109,10 @@ def test_wrong_dtype_and_tampered_summary(run: Path) -> None:
     g.attrs["summary"] = {**g.attrs["summary"], "n": 6}
     problems = validate_dataset(run)
     assert any("seed_index has dtype float64" in p for p in problems)
+    assert "mug: attributes or metadata in zarr.json changed since commit (SHA-256 mismatch)" in problems
+    strip_seals(run)  # without seals the summary is still compared with the arrays
+    problems = validate_dataset(run)
+    assert any("seed_index has dtype float64" in p for p in problems)
     assert any("mug: recorded summary" in p for p in problems)
 
 
@@ -130,11 +136,14 @@ def test_cli_info_and_validate(run: Path, capsys: pytest.CaptureFixture[str]) ->
     assert main(["dataset", "info", str(run)]) == 0
     assert "2 objects, 9 candidates, 4 admitted" in capsys.readouterr().out
     assert main(["dataset", "validate", str(run), "--json"]) == 0
-    assert json.loads(capsys.readouterr().out) == {"valid": True, "problems": []}
+    got = json.loads(capsys.readouterr().out)
+    assert (got["valid"], got["problems"]) == (True, [])
+    assert all("joint names are not the built-in hand's" in n for n in got["notes"])  # synthetic joints
     shutil.rmtree(run / "dataset.zarr" / "objects" / "mug" / "reason")
     assert main(["dataset", "validate", str(run)]) == 1
     out = capsys.readouterr().out
-    assert "1 problem(s)" in out
+    assert "2 problem(s)" in out
+    assert "mug: array 'reason' is missing" in out
     assert "missing array 'reason'" in out
     assert main(["dataset", "info", str(run / "nope")]) == 2
     assert "run folder not found" in capsys.readouterr().err

@@ -281,3 +281,21 @@ def test_foreign_reports_in_out_are_refused_before_any_work(tmp_path: Path, name
     with pytest.raises(DatasetError, match=f"{name} exists and .*refusing to overwrite"):
         generate(["box"], tiny(seeds=2, iterations=2), tmp_path, workers=1, html=True)
     assert _tree(tmp_path) == before  # no dataset.zarr, no lock: refused before anything
+
+
+def test_resume_refuses_a_damaged_committed_object(tmp_path: Path) -> None:
+    """Issue 22, item 3: --resume checks the committed objects' seals before building on them
+    (a deleted chunk used to read back as the fill value and stay in the run)."""
+    from dataset.synthetic import make_entry  # tests/dataset (pytest puts tests/ on sys.path)
+    from synmandex.dataset import DatasetWriter
+    from synmandex.errors import DatasetCorruptError
+    from synmandex.pipeline.run import run_meta
+
+    cfg = tiny(seeds=2, iterations=2)
+    with DatasetWriter(tmp_path, run_meta(cfg), fsync=False) as w:
+        w.write_object(make_entry("box", hands=cfg.hand_names))
+    (tmp_path / "dataset.zarr" / "objects" / "box" / "q_grasp" / "c" / "0" / "0" / "0").unlink()
+    before = _tree(tmp_path)
+    with pytest.raises(DatasetCorruptError, match=r"box: array 'q_grasp' chunk c/0/0/0 is missing"):
+        generate(["box", "mug"], cfg, tmp_path, resume=True, workers=1, html=False)
+    assert _tree(tmp_path) == before  # refused before any object was made

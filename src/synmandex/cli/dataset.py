@@ -107,19 +107,23 @@ def register(app: typer.Typer) -> None:
         run_dir: Annotated[Path, typer.Argument(help="A generation run folder.")],
         as_json: Annotated[bool, typer.Option("--json", help="Print {valid, problems} as JSON.")] = False,
     ) -> None:
-        """Check the schema, every entry, and report.json's funnel; exit status 1 when invalid."""
-        from synmandex.dataset import validate_dataset
+        """Check the checksums of every file, every entry's arrays and values, and report.json's
+        funnel; exit status 1 when invalid. JSON keys: valid, problems, notes."""
+        from synmandex.dataset import check_dataset
 
-        problems = validate_dataset(run_dir)
+        result = check_dataset(run_dir)
         if as_json:
-            typer.echo(json.dumps({"valid": not problems, "problems": problems}, indent=2))
-        elif problems:
-            typer.echo(f"{run_dir}: {len(problems)} problem(s)")
-            for p in problems:
-                typer.echo(f"  {p}")
+            typer.echo(json.dumps(result.to_dict(), indent=2))
         else:
-            typer.echo(f"{run_dir}: valid")
-        if problems:
+            if result.problems:
+                typer.echo(f"{run_dir}: {len(result.problems)} problem(s)")
+                for p in result.problems:
+                    typer.echo(f"  {p}")
+            else:
+                typer.echo(f"{run_dir}: valid")
+            for note in result.notes:
+                typer.echo(f"  note: {note}")
+        if result.problems:
             raise typer.Exit(1)
 
     @ds.command("report")
@@ -148,7 +152,8 @@ def register(app: typer.Typer) -> None:
         out: Annotated[Path, typer.Option("--out", help="Output folder.")],
         fmt: Annotated[str, typer.Option("--format", help="Export layout: dexgraspbench.")] = "dexgraspbench",
     ) -> None:
-        """Write the admitted grasps in another layout (DexGraspBench: one .npy per grasp and hand)."""
+        """Write the admitted grasps in another layout (DexGraspBench: one .npy per grasp and hand);
+        a dataset that fails `dataset validate` (report.json aside) is refused."""
         from synmandex.dataset import export_dexgraspbench
 
         check_choice("export format", fmt, EXPORT_FORMATS)

@@ -12,7 +12,14 @@ from synmandex.dataset.schema import (
     funnel_counts,
 )
 from synmandex.dataset.store import STORE_NAME, Dataset, DatasetWriter, meta_hash, open_dataset
-from synmandex.dataset.validate import dataset_info, entry_problems, validate_dataset
+from synmandex.dataset.validate import (
+    Validation,
+    check_dataset,
+    dataset_info,
+    entry_problems,
+    validate_dataset,
+    value_problems,
+)
 
 __all__ = [
     "FAILURE_LABELS",
@@ -24,6 +31,8 @@ __all__ = [
     "Dataset",
     "DatasetWriter",
     "ObjectEntry",
+    "Validation",
+    "check_dataset",
     "check_entry",
     "dataset_info",
     "entry_problems",
@@ -33,4 +42,5 @@ __all__ = [
     "meta_hash",
     "open_dataset",
     "validate_dataset",
+    "value_problems",
 ]

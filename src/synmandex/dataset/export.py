@@ -12,6 +12,7 @@ import numpy as np
 from synmandex._io import atomic_write_bytes
 from synmandex.dataset.schema import ObjectEntry
 from synmandex.dataset.store import open_dataset
+from synmandex.dataset.validate import require_valid_objects
 
 if TYPE_CHECKING:
     from synmandex.sim.record import GraspRecord, SimObject
@@ -61,17 +62,23 @@ def export_dexgraspbench(
 
     Returns:
         the ``.npy`` paths written, in object then candidate then hand order.
+
+    Raises:
+        DatasetCorruptError: the dataset fails :func:`~synmandex.dataset.validate.check_dataset`
+            (a file changed since commit, impossible values, ...); nothing is written, so
+            rejected candidates are never exported as admitted.
     """
     from synmandex.sim.dexgraspbench import export_dexgraspbench as write_layout
     from synmandex.sim.evaluate import resolve_object
 
+    require_valid_objects(run_dir)  # every file hashed and every entry checked before anything is written
     ds = open_dataset(run_dir)
     out = Path(out_dir)
     records: list[GraspRecord] = []
     rows: list[dict[str, object]] = []
     sims: dict[str, SimObject] = {}
     for name in ds.objects:
-        e = ds.entry(name)
+        e = ds.entry(name, verify=False)  # verified just above
         pairs = entry_records(e)
         if not pairs:
             continue
