@@ -176,3 +176,90 @@ def test_a_directory_is_not_reported_as_missing(tmp_path: Path) -> None:
     for load in (load_mesh, prepare):
         with pytest.raises(MeshError, match=r"scan\.obj is a directory, not a mesh file"):
             load(folder)
+
+
+# ------------------------------------------------------------- issue 22, items 4 and 6
+
+
+def _box() -> trimesh.Trimesh:
+    return trimesh.creation.box((0.1, 0.06, 0.04))
+
+
+@pytest.mark.parametrize("offset_m", [1e3, 5e3])
+def test_a_box_kilometres_from_its_origin_is_recentred_not_remeshed(offset_m: float) -> None:
+    """Item 4: at 1-10 km a clean box used to be remeshed (float32 manifold check)."""
+    box = _box()
+    loaded = validate_mesh(box.vertices + offset_m, box.faces)
+    assert not loaded.report.remeshed
+    assert loaded.report.issues == ()
+    assert len(loaded.report.repairs) == 1
+    assert loaded.report.repairs[0].startswith("recentred")
+    assert loaded.mesh.volume == pytest.approx(box.volume, rel=1e-9)
+    np.testing.assert_allclose(loaded.report.origin_shift_m, [offset_m] * 3, rtol=1e-12)
+    np.testing.assert_allclose(loaded.mesh.bounds, box.bounds, atol=1e-9)
+
+
+def test_a_box_a_thousand_km_out_is_refused_naming_the_limit() -> None:
+    """Item 4: at 1000 km it used to become a hollow shell with 91 % of the volume missing."""
+    box = _box()
+    with pytest.raises(MeshError, match=r"1\.732e\+06 m from its origin.*max_origin_offset_m=10000 m"):
+        validate_mesh(box.vertices + 1e6, box.faces)
+
+
+def test_the_remesh_check_compares_volumes() -> None:
+    """Item 4: with recentring off, the far box's remesh keeps the bounding box but loses the
+    inside; the volume check refuses it instead of returning a shell."""
+    box = _box()
+    cfg = LoadConfig(recentre_beyond_m=None, max_origin_offset_m=1e7)
+    with pytest.raises(MeshError, match=r"repair not safe: the remesh encloses .* but the input 240 cm\^3"):
+        validate_mesh(box.vertices + 1e6, box.faces, cfg)
+
+
+def test_a_mesh_near_its_origin_keeps_its_frame() -> None:
+    box = _box()
+    box.apply_translation((0.3, 0.0, 0.2))  # a mug authored off its origin: within recentre_beyond_m
+    loaded = validate_mesh(box.vertices, box.faces)
+    assert loaded.report.repairs == ()
+    assert loaded.report.origin_shift_m == (0.0, 0.0, 0.0)
+    np.testing.assert_allclose(loaded.mesh.bounds, box.bounds)
+
+
+def test_reversed_and_mixed_winding_are_reported() -> None:
+    """Item 4: reversed winding used to be fixed silently."""
+    box = _box()
+    inside_out = validate_mesh(box.vertices, box.faces[:, ::-1])
+    assert inside_out.report.repairs == (
+        "turned outside out: the faces were wound inward (12 of 12 flipped)",
+    )
+    assert inside_out.mesh.volume == pytest.approx(box.volume)
+    mixed = box.faces.copy()
+    mixed[:3] = mixed[:3, ::-1]
+    loaded = validate_mesh(box.vertices, mixed)
+    assert loaded.report.repairs == ("winding made consistent and outward: 3 of 12 faces flipped",)
+    assert not loaded.report.remeshed
+    assert loaded.mesh.volume == pytest.approx(box.volume)
+
+
+def test_separate_bodies_are_noted() -> None:
+    """Item 4: two separate bodies used to be accepted as one object without a note."""
+    a, b = _box(), trimesh.creation.icosphere(2, radius=0.02)
+    b.apply_translation((0.2, 0.0, 0.0))
+    both = trimesh.util.concatenate([a, b])
+    loaded = validate_mesh(both.vertices, both.faces)
+    assert len(loaded.report.notes) == 1
+    assert loaded.report.notes[0].startswith("2 separate bodies (volumes 240, ")
+    assert validate_mesh(a.vertices, a.faces).report.notes == ()
+
+
+def test_a_large_mesh_is_decimated_or_refused() -> None:
+    """Item 6: a mesh over max_faces is simplified (reported) or, with decimate=False, refused."""
+    sphere = trimesh.creation.icosphere(5, radius=0.05)  # 20480 faces
+    loaded = validate_mesh(sphere.vertices, sphere.faces, LoadConfig(max_faces=5000))
+    assert len(loaded.mesh.faces) <= 5000
+    assert loaded.mesh.is_watertight
+    assert loaded.mesh.volume == pytest.approx(sphere.volume, rel=0.01)
+    assert loaded.report.repairs[-1].startswith("decimated: 20480 -> ")
+    with pytest.raises(MeshError, match=r"20480 triangles, more than max_faces=5000; pass decimate=True"):
+        validate_mesh(sphere.vertices, sphere.faces, LoadConfig(max_faces=5000, decimate=False))
+    with pytest.raises(MeshError, match=r"more than max_input_faces=10000.*--max-input-faces"):
+        validate_mesh(sphere.vertices, sphere.faces, LoadConfig(max_faces=5000, max_input_faces=10000))

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+import trimesh
 
 from synmandex.errors import AssetNotFoundError, MeshError, UnknownNameError
 from synmandex.objects import (
@@ -17,6 +19,7 @@ from synmandex.objects import (
     cache_root,
     prepare,
     prepare_mesh,
+    stable_poses,
 )
 from synmandex.objects.cache import CACHE_ENV
 from synmandex.objects.manifest import Manifest
@@ -132,3 +135,41 @@ def test_manifest_is_reproducible_and_balanced(tmp_path: Path) -> None:
     assert Manifest.load(tmp_path / "m.json") == m
     e = m.entries[0]
     assert build_object(e.name).params == pytest.approx(e.params)
+
+
+def _banana_like(margin_m: float) -> trimesh.Trimesh:
+    """A finely faceted ellipsoid scaled so that the best resting facet holds the centre of
+    mass exactly ``margin_m`` inside (margins scale with the mesh)."""
+    from synmandex.objects.stable import support_margin
+
+    m = trimesh.creation.icosphere(3, radius=1.0)
+    m.apply_scale((0.09, 0.03, 0.025))
+    m.apply_scale(margin_m / support_margin(m, m.center_mass))
+    return m
+
+
+def test_a_mesh_whose_com_is_056mm_inside_its_facet_prepares(
+    tmp_path: Path, fast_config: ObjectPrepConfig
+) -> None:
+    """Issue 22, item 8: a scanned banana's COM lies 0.56 mm inside its resting facet, under
+    the 1 mm margin; it used to be refused (no stable resting facet). The relaxed margin is
+    used and noted."""
+    from synmandex.objects.stable import support_margin
+
+    mesh = _banana_like(0.56e-3)
+    assert support_margin(mesh, mesh.center_mass) == pytest.approx(0.56e-3, rel=1e-9)
+    with pytest.raises(MeshError, match=r"must lie 1 mm inside one .*holds it 0\.56 mm inside"):
+        stable_poses(mesh, mesh.center_mass, margin=0.001)
+    obj = prepare_mesh(mesh, "banana", fast_config, cache_dir=tmp_path)
+    assert obj.stable_poses
+    assert obj.report.notes == (
+        "resting poses: the centre of mass lies at most 0.56 mm inside a resting facet, less than "
+        "stable_margin_m=0.001 m; facets holding it 0.1 mm inside are used",
+    )
+    again = prepare_mesh(mesh, "banana", fast_config, cache_dir=tmp_path)  # the note survives the cache
+    assert again.cache_hit
+    assert again.report.notes == obj.report.notes
+    assert obj.summary()["notes"] == list(obj.report.notes)
+    strict = dataclasses.replace(fast_config, stable_margin_m=0.02)  # relaxed to 2 mm: still refused
+    with pytest.raises(MeshError, match=r"stable_margin_m=0\.02\)"):
+        prepare_mesh(mesh, "banana", strict, cache_dir=tmp_path)

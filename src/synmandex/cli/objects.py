@@ -38,6 +38,7 @@ def _prepared_json(obj: PreparedObject) -> dict[str, Any]:
     ]
     out["metadata"] = None if obj.metadata is None else obj.metadata.to_dict()
     out["issues"] = list(obj.report.issues)
+    out["origin_shift_m"] = list(obj.report.origin_shift_m)
     return out
 
 
@@ -82,10 +83,37 @@ def register(app: typer.Typer) -> None:
         no_cache: Annotated[
             bool, typer.Option("--no-cache", help="Neither read nor write the cache.")
         ] = False,
+        max_faces: Annotated[
+            int, typer.Option("--max-faces", help="Meshes with more triangles are decimated (or refused).")
+        ] = LoadConfig.max_faces,
+        decimate: Annotated[
+            bool, typer.Option("--decimate/--no-decimate", help="Decimate meshes over --max-faces.")
+        ] = LoadConfig.decimate,
+        max_input_faces: Annotated[
+            int, typer.Option("--max-input-faces", help="Files with more triangles are refused.")
+        ] = LoadConfig.max_input_faces,
+        max_origin_offset: Annotated[
+            float,
+            typer.Option("--max-origin-offset", help="Metres; meshes centred farther out are refused."),
+        ] = LoadConfig.max_origin_offset_m,
+        stable_margin_mm: Annotated[
+            float,
+            typer.Option("--stable-margin-mm", help="How far inside its resting facet the COM must lie."),
+        ] = ObjectPrepConfig.stable_margin_m * 1e3,
     ) -> None:
         """Prepare an object; print dims_m, volume_m3, mass_kg, n_convex_parts, sdf_rms_err_mm, seconds."""
-        config = ObjectPrepConfig(convex=ConvexConfig(method=convex))  # type: ignore[arg-type]
-        load_config = LoadConfig(units=units, scale=scale)  # type: ignore[arg-type]
+        config = ObjectPrepConfig(
+            convex=ConvexConfig(method=convex),  # type: ignore[arg-type]
+            stable_margin_m=stable_margin_mm * 1e-3,
+        )
+        load_config = LoadConfig(
+            units=units,  # type: ignore[arg-type]
+            scale=scale,
+            max_faces=max_faces,
+            decimate=decimate,
+            max_input_faces=max_input_faces,
+            max_origin_offset_m=max_origin_offset,
+        )
         obj = prepare(mesh_or_name, config, load_config, cache_dir=cache_dir, use_cache=not no_cache)
         out.mkdir(parents=True, exist_ok=True)
         full = _prepared_json(obj)
@@ -101,6 +129,8 @@ def register(app: typer.Typer) -> None:
                    f"{summary['seconds']} s{' (cached)' if obj.cache_hit else ''}")  # fmt: skip
         for r in obj.report.repairs:
             typer.echo(f"  repaired: {r}")
+        for r in obj.report.notes:
+            typer.echo(f"  note: {r}")
         typer.echo(f"  wrote {out / 'prepared.json'}, {out / 'object.xml'}, {out / 'mesh.stl'}")
 
     @objects.command("render")

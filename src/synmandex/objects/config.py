@@ -26,6 +26,19 @@ class LoadConfig(Config):
         remesh_cells: grid cells along the longest side for the remesh.
         max_remesh_bbox_change: the remesh is rejected as unsafe if a bounding-box side
             changes by more than this fraction.
+        max_remesh_volume_change: the remesh is rejected as unsafe if its volume differs from
+            the volume inside the input (exact winding number > 1/2 on a grid) by more than
+            this fraction (beyond the half-cell growth of an open sheet).
+        recentre_beyond_m: a mesh whose bounding-box centre lies farther than this from its
+            origin is moved so that the centre is the origin, and the shift is reported
+            (``None`` keeps the file's origin).
+        max_origin_offset_m: a mesh whose bounding-box centre lies farther than this from its
+            origin is refused: its coordinates have lost precision in the file (a float32 STL
+            keeps about 7 digits, 1 mm at 10 km).
+        max_input_faces: a file with more triangles is refused before any work.
+        max_faces: a mesh with more triangles after repair is simplified to at most this many
+            (``decimate=True``, reported) or refused (``decimate=False``).
+        decimate: what to do with a mesh over ``max_faces``.
     """
 
     units: Units = "m"
@@ -35,6 +48,12 @@ class LoadConfig(Config):
     repair: Literal["auto", "never"] = "auto"
     remesh_cells: int = 96
     max_remesh_bbox_change: float = 0.1
+    max_remesh_volume_change: float = 0.2
+    recentre_beyond_m: float | None = 1.0
+    max_origin_offset_m: float = 1e4
+    max_input_faces: int = 5_000_000
+    max_faces: int = 200_000
+    decimate: bool = True
 
     def __post_init__(self) -> None:
         if self.units not in UNIT_SCALE:
@@ -49,6 +68,18 @@ class LoadConfig(Config):
         if not isinstance(self.remesh_cells, int) or not 16 <= self.remesh_cells <= 512:
             raise ConfigError(f"remesh_cells must be an integer in [16, 512], got {self.remesh_cells=}")
         require_in_range("max_remesh_bbox_change", self.max_remesh_bbox_change, 0.0, 1.0)
+        require_in_range("max_remesh_volume_change", self.max_remesh_volume_change, 0.0, 1.0)
+        if self.recentre_beyond_m is not None:
+            require_positive("recentre_beyond_m", self.recentre_beyond_m)
+        require_positive("max_origin_offset_m", self.max_origin_offset_m)
+        for name in ("max_input_faces", "max_faces"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 4:
+                raise ConfigError(f"{name} must be an integer >= 4, got {name}={value!r}")
+        if self.max_faces > self.max_input_faces:
+            raise ConfigError(
+                f"need max_faces <= max_input_faces, got {self.max_faces=}, {self.max_input_faces=}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)

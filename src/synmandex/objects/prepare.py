@@ -25,10 +25,14 @@ from synmandex.objects.mass import CanonicalFrame, MassProperties, canonical_fra
 from synmandex.objects.metadata import FunctionalMetadata
 from synmandex.objects.mjcf import MjcfObject, object_mjcf
 from synmandex.objects.sdf import SDFCheck, SDFGrid, build_sdf_grid, check_sdf
-from synmandex.objects.stable import StablePose, stable_poses
+from synmandex.objects.stable import StablePose, stable_poses, support_margin
 
 #: Density used for user meshes when neither the config nor a library class gives one.
 DEFAULT_DENSITY_KG_M3 = 500.0
+
+#: When no facet holds the centre of mass ``stable_margin_m`` inside, the facets that hold it
+#: this fraction of the margin inside are used (and the report notes it).
+RELAXED_MARGIN_FRACTION = 0.1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,6 +101,7 @@ class PreparedObject:
             if self.sdf_check is None
             else round(self.sdf_check.grad_cos_median, 5),
             "repairs": list(self.report.repairs),
+            "notes": list(self.report.notes),
             "cache_hit": self.cache_hit,
             "key": self.key,
             "seconds": round(self.seconds, 3),
@@ -164,11 +169,13 @@ def prepare_mesh(
     normals = mesh.face_normals[face_idx]
     decomposition = convex_decomposition(mesh, config.convex)
     parts = decomposition.parts
-    poses = tuple(stable_poses(mesh, mass.com_object, config.stable_margin_m, config.max_stable_poses))
+    poses, pose_note = resting_poses(mesh, mass.com_object, config.stable_margin_m, config.max_stable_poses)
     check = check_sdf(mesh, grid, config.n_check_points, seed=config.seed) if config.n_check_points else None
     seconds = time.perf_counter() - t0
     if decomposition.notes:
         report = dataclasses.replace(report, repairs=report.repairs + decomposition.notes)
+    if pose_note:
+        report = dataclasses.replace(report, notes=(*report.notes, pose_note))
     obj = PreparedObject(
         name=name,
         mesh=mesh,
@@ -191,6 +198,30 @@ def prepare_mesh(
     return obj
 
 
+def resting_poses(
+    mesh: trimesh.Trimesh, com_object: np.ndarray, margin: float, max_poses: int
+) -> tuple[tuple[StablePose, ...], str | None]:
+    """:func:`~synmandex.objects.stable.stable_poses` with ``margin``; when no facet holds the
+    centre of mass that far inside, those holding it ``RELAXED_MARGIN_FRACTION * margin``
+    inside, with a note saying so (``None`` when the margin held).
+
+    Raises:
+        MeshError: not even the relaxed margin holds (the message names ``stable_margin_m``).
+    """
+    try:
+        return tuple(stable_poses(mesh, com_object, margin, max_poses)), None
+    except MeshError:
+        best = support_margin(mesh, com_object)
+        relaxed = RELAXED_MARGIN_FRACTION * margin
+        if best < relaxed:
+            raise
+    note = (
+        f"resting poses: the centre of mass lies at most {best * 1e3:.3g} mm inside a resting facet, "
+        f"less than stable_margin_m={margin} m; facets holding it {relaxed * 1e3:.3g} mm inside are used"
+    )
+    return tuple(stable_poses(mesh, com_object, relaxed, max_poses)), note
+
+
 def _to_arrays(obj: PreparedObject) -> dict[str, np.ndarray]:
     parts = obj.convex_parts
     info = {
@@ -201,6 +232,7 @@ def _to_arrays(obj: PreparedObject) -> dict[str, np.ndarray]:
         "sdf_check": None if obj.sdf_check is None else dataclasses.asdict(obj.sdf_check),
         "probabilities": [p.probability for p in obj.stable_poses],
         "repairs": list(obj.report.repairs),
+        "notes": list(obj.report.notes),
         "seconds": obj.seconds,
     }
     return {
@@ -254,7 +286,8 @@ def _from_arrays(
     )
     check = None if info["sdf_check"] is None else SDFCheck(**info["sdf_check"])
     extra = tuple(r for r in info["repairs"] if r not in report.repairs)  # e.g. CoACD retries
-    report = dataclasses.replace(report, repairs=report.repairs + extra)
+    notes = tuple(r for r in info.get("notes", ()) if r not in report.notes)  # e.g. a relaxed margin
+    report = dataclasses.replace(report, repairs=report.repairs + extra, notes=report.notes + notes)
     return PreparedObject(
         name=name,
         mesh=mesh,

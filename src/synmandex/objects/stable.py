@@ -70,10 +70,42 @@ def stable_poses(
         max_poses: keep the most probable poses.
 
     Raises:
-        MeshError: if no facet can support the object (a sphere-like hull with margin too big).
+        MeshError: if no facet can support the object (a sphere-like hull with margin too big);
+            the message gives the largest margin any facet has.
     """
-    hull = mesh.convex_hull
     com = np.asarray(com_object, dtype=np.float64)
+    facets = _facets(mesh, com)
+    candidates = [(prob, n, h) for prob, n, h, m in facets if m >= margin]
+    if not candidates:
+        best = max((m for *_, m in facets), default=float("-inf"))
+        raise MeshError(
+            f"no stable resting facet: the centre of mass must lie {margin * 1e3:.3g} mm inside one "
+            f"(stable_margin_m={margin}), the best facet holds it {best * 1e3:.3g} mm inside"
+        )
+    candidates.sort(key=lambda c: -c[0])
+    psum = sum(c[0] for c in candidates)
+    out = []
+    z = np.array([0.0, 0.0, -1.0])
+    for prob, n, height in candidates[:max_poses]:
+        R = _rotation_to(n, z)  # facet normal -> table down
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = -R @ com + np.array([0.0, 0.0, height])  # COM above the origin, facet at z = 0
+        out.append(StablePose(T_table_object=T, probability=prob / psum, normal_object=n.copy()))
+    return out
+
+
+def support_margin(mesh: trimesh.Trimesh, com_object: np.ndarray) -> float:
+    """The largest in-plane distance (m) of the centre of mass's foot inside any hull facet
+    (negative when it projects outside every facet)."""
+    facets = _facets(mesh, np.asarray(com_object, dtype=np.float64))
+    return max((m for *_, m in facets), default=float("-inf"))
+
+
+def _facets(mesh: trimesh.Trimesh, com: np.ndarray) -> list[tuple[float, np.ndarray, float, float]]:
+    """Every facet of the convex hull as (solid-angle share, outward normal (3,), distance of
+    the COM to its plane, in-plane margin of the COM's foot inside it)."""
+    hull = mesh.convex_hull
     tri = hull.triangles - com  # (F, 3, 3)
     omega = _solid_angle(tri)  # (F,)
     # group coplanar hull triangles into facets
@@ -81,7 +113,7 @@ def stable_poses(
     in_facet = np.zeros(len(hull.faces), dtype=bool)
     for g in groups:
         in_facet[g] = True
-    candidates: list[tuple[float, np.ndarray, float]] = []
+    out: list[tuple[float, np.ndarray, float, float]] = []
     total = float(omega.sum())
     # single triangles, vectorised: in-plane distance of the COM's foot to each edge
     single = np.flatnonzero(~in_facet)  # (S,)
@@ -96,27 +128,14 @@ def stable_poses(
             inward = np.cross(n, b - a)  # (S, 3) in-plane, pointing into a counter-clockwise triangle
             inward /= np.maximum(np.linalg.norm(inward, axis=1, keepdims=True), 1e-15)
             margin_s = np.minimum(margin_s, np.einsum("ij,ij->i", foot - a, inward))
-        for i in np.flatnonzero(margin_s >= margin):
-            candidates.append((float(omega[single[i]]) / total, n[i], float(height[i])))
+        for i in range(len(single)):
+            out.append((float(omega[single[i]]) / total, n[i], float(height[i]), float(margin_s[i])))
     normals = hull.face_normals  # (F, 3) read once: trimesh re-verifies its cache per access
     V, F = hull.vertices, hull.faces
     for g in groups:
         n1 = normals[g[0]]
         h1 = float((V[F[g[0], 0]] - com) @ n1)  # distance from the COM to the facet plane
-        if _facet_margin(F[g], V, n1, com + h1 * n1) >= margin:
-            candidates.append((float(omega[g].sum()) / total, n1, h1))
-    if not candidates:
-        raise MeshError(f"no stable resting facet (the centre of mass must lie {margin} m inside one)")
-    candidates.sort(key=lambda c: -c[0])
-    psum = sum(c[0] for c in candidates)
-    out = []
-    z = np.array([0.0, 0.0, -1.0])
-    for prob, n, height in candidates[:max_poses]:
-        R = _rotation_to(n, z)  # facet normal -> table down
-        T = np.eye(4)
-        T[:3, :3] = R
-        T[:3, 3] = -R @ com + np.array([0.0, 0.0, height])  # COM above the origin, facet at z = 0
-        out.append(StablePose(T_table_object=T, probability=prob / psum, normal_object=n.copy()))
+        out.append((float(omega[g].sum()) / total, n1, h1, _facet_margin(F[g], V, n1, com + h1 * n1)))
     return out
 
 
