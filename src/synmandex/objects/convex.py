@@ -15,6 +15,7 @@ import trimesh
 
 from synmandex.errors import MeshError
 from synmandex.objects.config import ConvexConfig
+from synmandex.processes import CHILD_PRELUDE
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,8 +86,11 @@ class _CoacdCrashError(RuntimeError):
 
 
 # Run in a fresh interpreter that imports only numpy and coacd: a forked child would inherit
-# the parent's OpenMP thread pool (torch) and can deadlock inside CoACD.
-_CHILD = """
+# the parent's OpenMP thread pool (torch) and can deadlock inside CoACD. It dies with its
+# parent (CHILD_PRELUDE), so a killed ``objects prepare`` leaves no CoACD behind.
+_CHILD = (
+    CHILD_PRELUDE
+    + """
 import json, sys
 import numpy as np, coacd
 coacd.set_log_level("error")
@@ -96,6 +100,7 @@ pieces = coacd.run_coacd(coacd.Mesh(data["V"], data["F"]), **kw)
 out = {f"p{i}": np.asarray(v, dtype=np.float64) for i, (v, _) in enumerate(pieces)}
 np.savez(sys.argv[2], n=np.array(len(pieces)), **out)
 """
+)
 
 
 def _run_isolated(V: np.ndarray, F: np.ndarray, config: ConvexConfig, preprocess: str) -> list[np.ndarray]:
@@ -115,7 +120,11 @@ def _run_isolated(V: np.ndarray, F: np.ndarray, config: ConvexConfig, preprocess
     with tempfile.TemporaryDirectory(prefix="synmandex-coacd-") as tmp:
         src, dst = Path(tmp) / "in.npz", Path(tmp) / "out.npz"
         np.savez(src, V=V, F=F)
-        env = {**os.environ, "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", str(os.cpu_count() or 1))}
+        env = {
+            **os.environ,
+            "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS", str(os.cpu_count() or 1)),
+            "SYNMANDEX_PARENT_PID": str(os.getpid()),
+        }
         try:
             proc = subprocess.run(
                 [sys.executable, "-c", _CHILD, str(src), str(dst), json.dumps(kw)],
