@@ -281,3 +281,70 @@ def test_foreign_reports_in_out_are_refused_before_any_work(tmp_path: Path, name
     with pytest.raises(DatasetError, match=f"{name} exists and .*refusing to overwrite"):
         generate(["box"], tiny(seeds=2, iterations=2), tmp_path, workers=1, html=True)
     assert _tree(tmp_path) == before  # no dataset.zarr, no lock: refused before anything
+
+
+# ------------------------------------------------- issue 22, items 6 and 8: up front, isolated
+
+
+def test_unknown_names_and_unusable_files_are_refused_before_any_work(tmp_path: Path) -> None:
+    """Item 8: ``box,spaceship`` used to be found out only after box was computed."""
+    (tmp_path / "a_folder.obj").mkdir()
+    (tmp_path / "empty.stl").write_bytes(b"")
+    out = tmp_path / "run"
+    sources = ["box", "spaceship", str(tmp_path / "missing.obj"), str(tmp_path / "a_folder.obj")]
+    with pytest.raises(ConfigError) as exc:
+        generate([*sources, str(tmp_path / "empty.stl")], tiny(seeds=2, iterations=2), out, workers=1)
+    lines = str(exc.value).splitlines()
+    assert lines[0] == "4 of 5 objects cannot be run (nothing was started)"
+    assert "unknown object class 'spaceship'; known: " in lines[1]
+    assert lines[2].strip() == f"mesh file not found: {tmp_path / 'missing.obj'}"
+    assert "a_folder.obj is a directory, not a mesh file" in lines[3]
+    assert lines[4].strip() == f"mesh file is empty: {tmp_path / 'empty.stl'}"
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("seeds", ["100000000", "99999999999999999999"])
+def test_too_many_seeds_are_refused_up_front(
+    tmp_path: Path, seeds: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Item 6: 1e8 seeds died in the allocator after 32 s; 1e20 raised an overflow traceback
+    and left an empty store."""
+    from synmandex.cli import main
+
+    rc = main(["generate", "--objects", "box", "--seeds", seeds, "--no-html", "--out", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert err.startswith(f"error: seeds={seeds} candidates per object is more than the limit of 100000")
+    assert not (tmp_path / "run").exists()
+
+
+def test_an_object_that_cannot_be_prepared_is_recorded_and_the_others_go_on(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Item 8: ``--objects BAD.obj,box`` used to stop at BAD's error (which did not name it)
+    and never made box."""
+    from synmandex.cli import main
+
+    bad = tmp_path / "bad.obj"
+    bad.write_text("v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nv 0.1 0.1 0\nf 1 2 3\nf 2 4 3\n")  # a flat sheet
+    cfg_file = tmp_path / "cfg.yaml"
+    cfg_file.write_text(tiny(seeds=2, iterations=2).to_yaml())
+    run = tmp_path / "run"
+    argv = ["generate", "--objects", f"{bad},box", "--config", str(cfg_file), "--mode", "right",
+            "--prior", "random", "--seeds", "2", "--workers", "1", "--no-html",
+            "--out", str(run)]  # fmt: skip
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert f"failed: bad ({bad}) at prepare: MeshError: {bad}: mesh is flat" in err
+    assert "Traceback" not in err
+    assert list(open_dataset(run).objects) == ["box"]
+    report = json.loads((run / "report.json").read_text())
+    assert report["failed"]["bad"]["source"] == str(bad)
+    assert report["failed"]["bad"]["reason"].startswith(f"{bad}: mesh is flat")
+    assert set(report["per_object"]) == {"box"}
+    assert not validate_dataset(run)
+    assert main(["dataset", "info", str(run), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["failed"] == report["failed"]
+    assert main(["dataset", "info", str(run)]) == 0
+    assert "bad                      failed at prepare: MeshError:" in capsys.readouterr().out

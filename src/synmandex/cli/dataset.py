@@ -64,6 +64,16 @@ def _print_rates(info: dict[str, Any]) -> None:
     )
 
 
+def _failed_objects(run_dir: Path) -> dict[str, Any]:
+    """report.json's ``failed`` (objects the run could not prepare), ``{}`` without one."""
+    path = run_dir / "report.json"
+    try:
+        failed = json.loads(path.read_text()).get("failed", {}) if path.is_file() else {}
+    except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+        return {}
+    return failed if isinstance(failed, dict) else {}
+
+
 def _num(x: float | None) -> str:
     return "-" if x is None else f"{x:.2f}"
 
@@ -81,11 +91,13 @@ def register(app: typer.Typer) -> None:
         as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object.")] = False,
     ) -> None:
         """Objects, candidates, admitted grasps, the funnel and its rates against the paper's
-        denominators; JSON keys: objects, candidates, admitted, funnel, admission (counts,
-        rates, denominators), cost, per_object, meta, schema_version, stale."""
+        denominators, and the objects the run could not prepare; JSON keys: objects, candidates,
+        admitted, funnel, admission (counts, rates, denominators), cost, per_object, meta,
+        schema_version, stale, failed."""
         from synmandex.dataset import dataset_info, open_dataset
 
         info = dataset_info(open_dataset(run_dir))
+        info["failed"] = _failed_objects(run_dir)
         if as_json:
             typer.echo(json.dumps(info, indent=2))
             return
@@ -98,6 +110,8 @@ def register(app: typer.Typer) -> None:
         typer.echo("  funnel: " + ", ".join(f"{k} {v}" for k, v in info["funnel"].items()))
         for name, row in info["per_object"].items():
             typer.echo(f"  {name:<24} {row['admitted']:>5}/{row['n']:<5} failures: {row['failures']}")
+        for name, f in info["failed"].items():
+            typer.echo(f"  {name:<24} failed at {f.get('stage')}: {f.get('error')}: {f.get('reason')}")
         _print_rates(info)
         if info["stale"]:
             typer.echo(f"  {len(info['stale'])} half-written group(s) from an interrupted writer (ignored)")

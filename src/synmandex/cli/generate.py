@@ -68,7 +68,11 @@ def register(app: typer.Typer) -> None:
         """Generate grasp-and-lift data: proposals, retargeting, force-closure optimisation, gates,
         floating-hand validation, arm IK and the lift rollout, admitting what passes them all.
 
-        JSON keys: run_dir, objects, generated, skipped, funnel, seconds, report_json, report_html.
+        Every object is checked before the first starts; an object that cannot be prepared is
+        listed as failed (report.json "failed") and the others go on; the exit status is then 1.
+
+        JSON keys: run_dir, objects, generated, skipped, failed, funnel, seconds, report_json,
+        report_html.
         """
         import os
 
@@ -77,7 +81,7 @@ def register(app: typer.Typer) -> None:
 
         from synmandex.errors import check_choice
         from synmandex.pipeline.config import MODES, PRIORS, GenerateConfig
-        from synmandex.pipeline.run import generate
+        from synmandex.pipeline.run import ObjectFailure, generate
 
         check_choice("mode", mode, list(MODES))
         check_choice("prior", prior, list(PRIORS))
@@ -107,7 +111,8 @@ def register(app: typer.Typer) -> None:
                 bar.update(stage, description=f"  {name}", completed=done, total=max(total, 1), visible=True)
 
             def on_object(name: str, entry: object, done: int, total: int) -> None:
-                word = "resumed" if entry is None else "done"
+                failed = isinstance(entry, ObjectFailure)
+                word = "resumed" if entry is None else "failed" if failed else "done"
                 bar.update(n_obj, description=f"objects ({name} {word})", completed=done, total=total)
 
             summary = generate(
@@ -120,11 +125,16 @@ def register(app: typer.Typer) -> None:
                 "objects": list(summary.objects),
                 "generated": list(summary.generated),
                 "skipped": list(summary.skipped),
+                "failed": {f.name: f.to_dict() for f in summary.failed},
                 "funnel": summary.funnel,
                 "seconds": round(summary.seconds, 3),
                 "report_json": str(summary.report_json),
                 "report_html": None if summary.report_html is None else str(summary.report_html),
             }
             typer.echo(json.dumps(payload, indent=2))
-            return
-        typer.echo(summary.line())
+        else:
+            typer.echo(summary.line())
+        for f in summary.failed:
+            typer.echo(f"failed: {f.name} ({f.source}) at {f.stage}: {f.error}: {f.reason}", err=True)
+        if summary.failed:
+            raise typer.Exit(1)

@@ -5,7 +5,13 @@ that is not yet in ``RUN_DIR/dataset.zarr`` (``resume``), in this process, in a 
 pool or as Ray tasks (``ray_address``), and commits each object's entry atomically as soon as
 it arrives. Entries are computed in the workers and written only by this process, so a killed
 run leaves whole objects or nothing. At the end it writes ``report.json`` (the admission
-funnel per object and overall) and ``report.html``.
+funnel per object and overall, and the objects that failed) and ``report.html``.
+
+Every source is checked before the first object starts (:func:`check_sources`: library
+names known, files present and of a supported format, ``seeds`` within
+:data:`MAX_SEEDS`); an object that then cannot be prepared (a mesh that cannot be
+repaired, no resting pose, CoACD crashing) is recorded as an :class:`ObjectFailure` and the
+others go on. Worker processes die with the job (:func:`die_with_parent`).
 """
 
 from __future__ import annotations
@@ -22,13 +28,35 @@ from typing import Any
 from synmandex._io import atomic_write
 from synmandex.cputime import process_tree_cpu_seconds
 from synmandex.dataset.schema import FUNNEL_STAGES, ObjectEntry
-from synmandex.errors import AssetNotFoundError, ConfigError, DatasetError
+from synmandex.errors import AssetNotFoundError, ConfigError, DatasetError, SynmandexError
 from synmandex.pipeline.config import GenerateConfig
 from synmandex.pipeline.funnel import Progress, entry_name, generate_object
+from synmandex.processes import die_with_parent
 
-#: ``on_object(name, entry_or_None, done, total)``: called as each object is committed
-#: (``None`` for one skipped by ``resume``).
-OnObject = Callable[[str, ObjectEntry | None, int, int], None]
+#: The most candidates per object a run accepts: the funnel holds every candidate's arrays in
+#: memory at once, and the default run draws 240.
+MAX_SEEDS = 100_000
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectFailure:
+    """An object that could not be run: its entry name, source, the stage that failed, the
+    error's type and message."""
+
+    name: str
+    source: str
+    stage: str
+    error: str
+    reason: str
+
+    def to_dict(self) -> dict[str, str]:
+        """The ``report.json`` ``failed`` record (without the name, its key)."""
+        return {"source": self.source, "stage": self.stage, "error": self.error, "reason": self.reason}
+
+
+#: ``on_object(name, entry_or_failure_or_None, done, total)``: called as each object is
+#: committed, fails (an :class:`ObjectFailure`) or is skipped by ``resume`` (``None``).
+OnObject = Callable[[str, ObjectEntry | ObjectFailure | None, int, int], None]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -39,6 +67,7 @@ class GenerateSummary:
     objects: tuple[str, ...]  # entry names, in the order given
     generated: tuple[str, ...]  # computed by this call
     skipped: tuple[str, ...]  # already committed (resume)
+    failed: tuple[ObjectFailure, ...]  # could not be prepared; not in the store
     funnel: dict[str, int]  # over every object of the run
     seconds: float
     report_json: Path
@@ -48,9 +77,10 @@ class GenerateSummary:
         """The one-line summary the CLI prints."""
         f = self.funnel
         chain = " -> ".join(f"{k} {f[k]}" for k in FUNNEL_STAGES)
+        failed = f", {len(self.failed)} failed" if self.failed else ""
         return (
             f"generate: {len(self.objects)} objects ({len(self.generated)} run, "
-            f"{len(self.skipped)} resumed), "
+            f"{len(self.skipped)} resumed{failed}), "
             f"{chain}; {self.seconds:.1f} s; report: {self.report_html or self.report_json}"
         )
 
@@ -97,6 +127,37 @@ def resolve_objects(specs: Sequence[str]) -> list[str]:
     return out
 
 
+def check_sources(sources: Sequence[str], config: GenerateConfig) -> None:
+    """Refuse, before any work, what would fail for every object or stop the run part way:
+    ``seeds`` above :data:`MAX_SEEDS`, unknown library names or seeds, and mesh files that
+    are missing, directories, empty or of an unsupported format (every problem is listed).
+
+    Raises:
+        ConfigError: too many seeds, or the sources' problems, one per line.
+    """
+    from synmandex.objects import is_mesh_path, parse_name
+    from synmandex.objects.loading import check_mesh_file
+
+    if config.seeds > MAX_SEEDS:
+        raise ConfigError(
+            f"seeds={config.seeds} candidates per object is more than the limit of {MAX_SEEDS} "
+            "(synmandex.pipeline.run.MAX_SEEDS; every candidate is held in memory); run fewer "
+            "--seeds per object, or more objects"
+        )
+    problems: list[str] = []
+    for s in sources:
+        try:
+            if is_mesh_path(s):
+                check_mesh_file(s)
+            else:
+                parse_name(s)
+        except SynmandexError as exc:
+            problems.append(str(exc))
+    if problems:
+        head = f"{len(problems)} of {len(sources)} objects cannot be run (nothing was started)"
+        raise ConfigError("\n  ".join([head, *problems]))
+
+
 def run_meta(cfg: GenerateConfig) -> dict[str, Any]:
     """The run-level attributes of the store (checked on resume)."""
     from synmandex import __version__
@@ -111,9 +172,26 @@ def run_meta(cfg: GenerateConfig) -> dict[str, Any]:
     }
 
 
-def _task(source: str, cfg_json: str, workers: int) -> ObjectEntry:
+def run_object(
+    source: str, cfg: GenerateConfig, workers: int = 1, progress: Progress | None = None
+) -> ObjectEntry | ObjectFailure:
+    """:func:`~synmandex.pipeline.funnel.generate_object`, or the :class:`ObjectFailure` of an
+    object that cannot be prepared (its preparation is cached, so the funnel reuses it).
+    Errors of later stages propagate."""
+    from synmandex.objects import prepare
+
+    if progress:
+        progress("prepare", 0, 1)
+    try:
+        prepare(source)
+    except SynmandexError as exc:
+        return ObjectFailure(entry_name(source), source, "prepare", type(exc).__name__, str(exc))
+    return generate_object(source, cfg, workers=workers, progress=progress)
+
+
+def _task(source: str, cfg_json: str, workers: int) -> ObjectEntry | ObjectFailure:
     """One object in a worker process (pool or Ray)."""
-    return generate_object(source, GenerateConfig.from_json(cfg_json), workers=workers)
+    return run_object(source, GenerateConfig.from_json(cfg_json), workers=workers)
 
 
 def generate(
@@ -144,7 +222,8 @@ def generate(
 
     Raises:
         ConfigError: a run folder with entries and no ``resume``, or one written with other
-            settings. DatasetError: a ``dataset.zarr`` in ``out`` that synmandex cannot
+            settings; sources that cannot be run (:func:`check_sources`).
+            DatasetError: a ``dataset.zarr`` in ``out`` that synmandex cannot
             recognise as its own (someone's files, a lost root ``zarr.json``), or a
             ``report.json`` / ``report.html`` it did not write; refused before any work, nothing
             touched. OptionalDependencyError: ``ray_address`` without the ``ray`` extra.
@@ -155,11 +234,13 @@ def generate(
 
     t0, cpu0 = time.perf_counter(), process_tree_cpu_seconds()
     sources = resolve_objects(objects)
+    check_sources(sources, config)
     run_dir = Path(out)
     for report_name in (REPORT_JSON, REPORT_HTML) if html else (REPORT_JSON,):
         check_report_target(run_dir / report_name)  # before any work: refuse a folder with foreign reports
     names = [entry_name(s) for s in sources]
     generated: list[str] = []
+    failed: list[ObjectFailure] = []
     with DatasetWriter(run_dir, run_meta(config)) as writer:
         finished = writer.finished()
         if finished and not resume:
@@ -178,23 +259,30 @@ def generate(
         n_workers = default_workers() if workers is None else max(1, int(workers))
         cfg_json = config.to_json()
 
-        def commit(entry: ObjectEntry) -> None:
+        def commit(result: ObjectEntry | ObjectFailure) -> None:
             nonlocal done
-            writer.write_object(entry)
-            generated.append(entry.name)
+            if isinstance(result, ObjectFailure):
+                failed.append(result)
+            else:
+                writer.write_object(result)
+                generated.append(result.name)
             done += 1
             if on_object:
-                on_object(entry.name, entry, done, total)
+                on_object(result.name, result, done, total)
 
         if ray_address is not None:
             _run_ray(todo, cfg_json, ray_address, commit)
         elif len(todo) <= 1 or n_workers == 1:
             for s in todo:
-                commit(generate_object(s, config, workers=n_workers, progress=progress))
+                commit(run_object(s, config, workers=n_workers, progress=progress))
         else:
             ctx = mp.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=min(n_workers, len(todo)), mp_context=ctx) as pool:
-                pending: set[Future[ObjectEntry]] = {pool.submit(_task, s, cfg_json, 1) for s in todo}
+            with ProcessPoolExecutor(
+                max_workers=min(n_workers, len(todo)), mp_context=ctx, initializer=die_with_parent
+            ) as pool:
+                pending: set[Future[ObjectEntry | ObjectFailure]] = {
+                    pool.submit(_task, s, cfg_json, 1) for s in todo
+                }
                 while pending:
                     ready, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for f in ready:
@@ -202,7 +290,7 @@ def generate(
     seconds = time.perf_counter() - t0
     # CPU of the whole job, unknown for Ray tasks and for objects committed by an earlier invocation
     cpu = None if ray_address is not None or skipped else process_tree_cpu_seconds() - cpu0
-    report = write_report(run_dir, config, seconds, cpu)
+    report = write_report(run_dir, config, seconds, cpu, failed)
     html_path = None
     if html:
         from synmandex.dataset.report import write_report_html
@@ -213,6 +301,7 @@ def generate(
         objects=tuple(names),
         generated=tuple(generated),
         skipped=skipped,
+        failed=tuple(failed),
         funnel=dict(report["funnel"]),
         seconds=seconds,
         report_json=run_dir / "report.json",
@@ -220,7 +309,9 @@ def generate(
     )
 
 
-def _run_ray(todo: Sequence[str], cfg_json: str, address: str, commit: Callable[[ObjectEntry], None]) -> None:
+def _run_ray(
+    todo: Sequence[str], cfg_json: str, address: str, commit: Callable[[ObjectEntry | ObjectFailure], None]
+) -> None:
     from synmandex._optional import require
 
     ray = require("ray", "ray", "running objects as Ray tasks (--ray)")
@@ -242,9 +333,14 @@ def _run_ray(todo: Sequence[str], cfg_json: str, address: str, commit: Callable[
 
 
 def write_report(
-    run_dir: Path, config: GenerateConfig, seconds: float, cpu_seconds: float | None = None
+    run_dir: Path,
+    config: GenerateConfig,
+    seconds: float,
+    cpu_seconds: float | None = None,
+    failed: Sequence[ObjectFailure] = (),
 ) -> dict[str, Any]:
-    """Write ``report.json`` from the stored entries (atomically); returns it."""
+    """Write ``report.json`` from the stored entries and the objects that ``failed``
+    (``failed``: entry name -> :meth:`ObjectFailure.to_dict`), atomically; returns it."""
     from synmandex.dataset import open_dataset
     from synmandex.dataset.report import REPORT_JSON, check_report_target, report_json
 
@@ -252,6 +348,7 @@ def write_report(
     report = report_json(
         open_dataset(run_dir), seconds=round(seconds, 3), config=config.to_dict(), cpu_seconds=cpu
     )
+    report["failed"] = {f.name: f.to_dict() for f in failed}
     check_report_target(run_dir / REPORT_JSON)
     atomic_write(run_dir / REPORT_JSON, lambda p: p.write_text(json.dumps(report, indent=2) + "\n"))
     return report
