@@ -113,3 +113,89 @@ def test_hand_from_mjcf_yaml(toy_mjcf: Path, tmp_path: Path) -> None:
     for ln in ("f1", "f2", "tip"):
         p_torch = T[0, hand.link_names.index(ln), :3, 3].numpy()
         np.testing.assert_allclose(d.xpos[m.body(ln).id], p_torch, atol=1e-9)
+
+
+# ---------------------------------------------------------- issue 22, item 5: confinement
+
+MESH_MJCF = """<mujoco model="m">
+  <compiler {compiler}/>
+  <asset><mesh name="m" file="{file}"/></asset>
+  <worldbody><body name="base"><geom type="mesh" mesh="m"/></body></worldbody>
+</mujoco>
+"""
+
+
+def _hand_with_mesh(tmp_path: Path, file: str, compiler: str = "") -> Path:
+    import trimesh
+
+    (tmp_path / "hand" / "meshes").mkdir(parents=True, exist_ok=True)
+    trimesh.creation.box((0.02, 0.02, 0.02)).export(tmp_path / "hand" / "meshes" / "box.stl")
+    trimesh.creation.box((0.02, 0.02, 0.02)).export(tmp_path / "outside.stl")  # exists, outside
+    p = tmp_path / "hand" / "hand.xml"
+    p.write_text(MESH_MJCF.format(file=file, compiler=compiler))
+    return p
+
+
+def test_mjcf_meshes_inside_the_folder_compile(tmp_path: Path) -> None:
+    assert parse_mjcf(_hand_with_mesh(tmp_path, "meshes/box.stl"), "base").root == "base"
+    assert parse_mjcf(_hand_with_mesh(tmp_path, "box.stl", 'meshdir="meshes"'), "base").root == "base"
+
+
+@pytest.mark.parametrize(
+    ("file", "compiler", "what"),
+    [
+        ("../outside.stl", "", "file '../outside.stl'"),
+        ("{abs}", "", "file '{abs}'"),
+        ("outside.stl", 'meshdir=".."', "<compiler meshdir> '..'"),
+        ("outside.stl", 'assetdir="{tmp}"', "<compiler assetdir> '{tmp}'"),
+    ],
+)
+def test_mjcf_files_outside_the_folder_are_refused(
+    tmp_path: Path, file: str, compiler: str, what: str
+) -> None:
+    """Item 5: MJCF mesh paths anywhere on disk used to be opened (URDF was confined)."""
+    fill = {"abs": str(tmp_path / "outside.stl"), "tmp": str(tmp_path)}
+    p = _hand_with_mesh(tmp_path, file.format(**fill), compiler.format(**fill))
+    with pytest.raises(DescriptionError, match="escapes the description's folder") as exc:
+        parse_mjcf(p, "base")
+    assert what.format(**fill) in str(exc.value)
+
+
+def test_mjcf_refusals_do_not_tell_whether_a_file_exists(tmp_path: Path) -> None:
+    messages = []
+    for name in ("outside.stl", "absent.stl"):
+        with pytest.raises(DescriptionError) as exc:
+            parse_mjcf(_hand_with_mesh(tmp_path, f"../{name}"), "base")
+        messages.append(str(exc.value).replace(name, "NAME"))
+    assert messages[0] == messages[1]
+
+
+def test_mjcf_includes_are_confined_and_checked(tmp_path: Path) -> None:
+    hand = _hand_with_mesh(tmp_path, "meshes/box.stl").parent
+    (tmp_path / "evil.xml").write_text(
+        '<mujoco><asset><mesh name="e" file="/etc/hostname"/></asset></mujoco>'
+    )
+    (hand / "parts.xml").write_text(
+        '<mujoco><asset><mesh name="p" file="../../outside.stl"/></asset></mujoco>'
+    )
+    top = '<mujoco><include file="{}"/><worldbody><body name="base"/></worldbody></mujoco>'
+    (hand / "a.xml").write_text(top.format("../evil.xml"))
+    with pytest.raises(DescriptionError, match=r"include file '\.\./evil\.xml' escapes"):
+        parse_mjcf(hand / "a.xml", "base")
+    (hand / "b.xml").write_text(top.format("parts.xml"))
+    with pytest.raises(DescriptionError, match=r"parts\.xml <mesh>: file '../../outside.stl' escapes"):
+        parse_mjcf(hand / "b.xml", "base")
+
+
+def test_fit_primitives_cli_refuses_an_escaping_mjcf(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from synmandex.cli import main
+
+    p = _hand_with_mesh(tmp_path, "../outside.stl")
+    rc = main(["hands", "fit-primitives", str(p), "--root", "base", "--out", str(tmp_path / "prims.yaml")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.startswith("error: ")
+    assert "escapes the description's folder" in err
+    assert not (tmp_path / "prims.yaml").exists()

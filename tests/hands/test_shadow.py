@@ -77,10 +77,11 @@ def test_root_body_with_joints_needs_drop_root_joints() -> None:
     from synmandex.errors import DescriptionError
     from synmandex.hands.description import parse_mjcf
 
-    path = get_hand("shadow_right").spec.description
+    spec = get_hand("shadow_right").spec
+    path, root = spec.description, spec.description_root  # its meshes are in ../stls of the package
     with pytest.raises(DescriptionError, match=r"robot0:WRJ0.*drop_root_joints"):
-        parse_mjcf(path, "robot0:palm")
-    tree = parse_mjcf(path, "robot0:palm", drop_root_joints=True)
+        parse_mjcf(path, "robot0:palm", root_dir=root)
+    tree = parse_mjcf(path, "robot0:palm", drop_root_joints=True, root_dir=root)
     assert len(tree.movable_joints) == 22
 
 

@@ -214,15 +214,23 @@ def resolve_mesh_path(filename: str, base_dir: Path, where: str, check_exists: b
         name = parts[1] if len(parts) == 2 else parts[0]
     elif name.startswith("file://"):
         name = name[len("file://") :]
-    base = base_dir.resolve()
-    path = (base / name).resolve()
-    if Path(name).is_absolute() or not path.is_relative_to(base):
-        raise DescriptionError(
-            f"{where}: mesh path {filename!r} escapes the description's folder {base}; "
-            "mesh files must lie inside it"
-        )
+    path = _confined(name, base_dir, base_dir, where, "mesh path", shown=filename)
     if check_exists and not path.is_file():
         raise AssetNotFoundError(f"{where}: mesh file not found: {path} (from {filename!r})")
+    return path
+
+
+def _confined(name: str, base: Path, root: Path, where: str, what: str, shown: str | None = None) -> Path:
+    """``base / name`` resolved, refused (:class:`DescriptionError`) when absolute or outside
+    ``root``. The check looks at the path only, so the message is the same whether or not a
+    file exists there."""
+    root_r = root.resolve()
+    path = (base / name).resolve()
+    if Path(name).is_absolute() or not path.is_relative_to(root_r):
+        raise DescriptionError(
+            f"{where}: {what} {shown if shown is not None else name!r} escapes the description's folder "
+            f"{root_r}; the files a description uses must lie inside it"
+        )
     return path
 
 
@@ -347,12 +355,13 @@ def parse_urdf(
         path = Path(source)
         if not path.is_file():
             raise AssetNotFoundError(f"URDF file not found: {path}")
-        text = path.read_text()
+        data: str | bytes = path.read_bytes()  # the XML declaration names the encoding
         base_dir: Path | None = mesh_dir if mesh_dir is not None else path.parent
     else:
+        data = text
         base_dir = mesh_dir
     try:
-        root = ET.fromstring(text)
+        root = ET.fromstring(data)
     except ET.ParseError as exc:
         raise DescriptionError(f"{where}: not well-formed XML: {exc}") from exc
     if root.tag != "robot":
@@ -410,12 +419,15 @@ def _topological(name: str, links: dict[str, LinkSpec], joints: list[JointSpec],
 # MJCF (through MuJoCo's compiler)
 
 
-def parse_mjcf(path: str | Path, root_body: str, drop_root_joints: bool = False) -> KinematicTree:
+def parse_mjcf(
+    path: str | Path, root_body: str, drop_root_joints: bool = False, root_dir: Path | None = None
+) -> KinematicTree:
     """Read the subtree below body ``root_body`` of an MJCF file compiled by MuJoCo.
 
     ``drop_root_joints`` cuts a hand off an arm (or wrist) whose last joints move the root
     body itself: those joints are left out and the root body's frame becomes the wrist frame;
-    otherwise a root body with joints is an error.
+    otherwise a root body with joints is an error. The files the MJCF uses must lie inside
+    ``root_dir`` (default: its folder; :func:`check_mjcf_paths`).
 
     Bodies become links, hinge/slide joints become revolute/prismatic joints; a body with
     several joints gets one intermediate link per extra joint (``<body>__<joint>``); a body
@@ -423,13 +435,13 @@ def parse_mjcf(path: str | Path, root_body: str, drop_root_joints: bool = False)
 
     Raises:
         AssetNotFoundError: the file does not exist.
-        DescriptionError: MuJoCo cannot compile it, ``root_body`` is missing, or it has
-            unsupported joints.
+        DescriptionError: a file it names lies outside its folder, MuJoCo cannot compile it,
+            ``root_body`` is missing, or it has unsupported joints.
     """
     import mujoco
 
     p = Path(path)
-    m, names = compile_mjcf(p, root_body)
+    m, names = compile_mjcf(p, root_body, root_dir)
     rid = names.index(root_body)
     keep = {rid}
     for b in range(rid + 1, m.nbody):  # MuJoCo orders bodies parents first
@@ -499,21 +511,24 @@ def parse_mjcf(path: str | Path, root_body: str, drop_root_joints: bool = False)
     return _topological(p.stem, links, joints, str(p))
 
 
-def compile_mjcf(path: str | Path, root_body: str) -> tuple[Any, list[str]]:
-    """Compile an MJCF file with MuJoCo and check that ``root_body`` exists.
+def compile_mjcf(path: str | Path, root_body: str, root_dir: Path | None = None) -> tuple[Any, list[str]]:
+    """Compile an MJCF file with MuJoCo and check that ``root_body`` exists; the files it
+    uses must lie inside ``root_dir`` (default: its folder).
 
     Returns:
         The ``MjModel`` and its body names.
 
     Raises:
         AssetNotFoundError: the file does not exist.
-        DescriptionError: MuJoCo cannot compile it, or ``root_body`` is missing.
+        DescriptionError: a file it names lies outside its folder (:func:`check_mjcf_paths`),
+            MuJoCo cannot compile it, or ``root_body`` is missing.
     """
     import mujoco
 
     p = Path(path)
     if not p.is_file():
         raise AssetNotFoundError(f"MJCF file not found: {p}")
+    check_mjcf_paths(p, root_dir)
     try:
         m = mujoco.MjModel.from_xml_path(str(p))
     except ValueError as exc:
@@ -522,6 +537,56 @@ def compile_mjcf(path: str | Path, root_body: str) -> tuple[Any, list[str]]:
     if root_body not in names:
         raise DescriptionError(f"{p}: no body {root_body!r}; bodies: {', '.join(n for n in names if n)}")
     return m, names
+
+
+#: ``<compiler>`` attributes naming folders, and the asset elements each applies to.
+_MJCF_DIRS = {"meshdir": ("mesh", "skin"), "texturedir": ("texture", "hfield")}
+
+
+def check_mjcf_paths(path: Path, root_dir: Path | None = None) -> None:
+    """Refuse an MJCF file whose ``<include>`` files, ``<compiler>`` folders or asset files
+    (``file`` attributes of mesh, texture, hfield, skin, model, ...) lie outside ``root_dir``
+    (default: its folder; relative paths are MuJoCo's, against the file's folder),
+    as URDF mesh paths are refused (:func:`resolve_mesh_path`). Included files are checked
+    the same way; paths are checked before MuJoCo opens anything, so the message does not
+    depend on whether a file exists there.
+
+    Raises:
+        DescriptionError: an escaping path (named), or XML that is not well formed.
+    """
+    base_dir = path.parent
+    root = base_dir if root_dir is None else root_dir
+    todo, seen = [path.resolve()], set()
+    dirs: dict[str, Path] = {}
+    while todo:
+        f = todo.pop()
+        if f in seen:
+            continue
+        seen.add(f)
+        try:
+            tree = ET.fromstring(f.read_bytes())
+        except ET.ParseError as exc:
+            raise DescriptionError(f"{f}: not well-formed XML: {exc}") from exc
+        for comp in tree.iter("compiler"):
+            for attr in ("assetdir", *_MJCF_DIRS):
+                value = comp.get(attr)
+                if value is not None:
+                    dirs[attr] = _confined(value, base_dir, root, str(f), f"<compiler {attr}>")
+        for el in tree.iter():
+            name = el.get("file")
+            if name is None:
+                continue
+            where = f"{f} <{el.tag}>"
+            if el.tag == "include":
+                target = _confined(name, base_dir, root, where, "include file")
+                if target.is_file():
+                    todo.append(target)
+                continue
+            base = dirs.get("assetdir", base_dir)
+            for attr, tags in _MJCF_DIRS.items():
+                if el.tag in tags and attr in dirs:
+                    base = dirs[attr]
+            _confined(name, base, root, where, "file")
 
 
 def _quat_wxyz_to_matrix(q: np.ndarray) -> np.ndarray:

@@ -150,6 +150,11 @@ def load_link_mesh(link: LinkSpec, which: str = "collision") -> tuple[np.ndarray
             mesh: Any = trimesh.load(str(ref.path), force="mesh")
         except Exception as exc:  # trimesh raises many types
             raise MeshError(f"link {link.name!r}: cannot load mesh {ref.path}: {exc}") from exc
+        if not hasattr(mesh, "faces") or len(mesh.faces) == 0 or not np.isfinite(mesh.vertices).all():
+            raise MeshError(
+                f"link {link.name!r}: mesh {ref.path} holds no finite triangles "
+                f"(read as {type(mesh).__name__}); is it a mesh file?"
+            )
         v = np.asarray(mesh.vertices, dtype=np.float64) * np.asarray(ref.scale)
         v = v @ ref.T_link_mesh[:3, :3].T + ref.T_link_mesh[:3, 3]
         verts.append(v)

@@ -258,7 +258,7 @@ class HandModel:
         else:
             if not spec.root_link:
                 raise DescriptionError(f"{path}: an MJCF hand needs root_link (the hand's root body)")
-            tree = parse_mjcf(spec.description, spec.root_link, spec.drop_root_joints)
+            tree = parse_mjcf(spec.description, spec.root_link, spec.drop_root_joints, spec.description_root)
         if spec.limits:
             tree = tree.with_limits(spec.limits)
         return cls(spec, tree, config)

@@ -68,6 +68,7 @@ class HandSpec:
     limits: dict[str, tuple[float, float]]
     notes: str
     drop_root_joints: bool = False
+    description_root: Path | None = None  # the package folder of a package:// description
 
 
 _KEYS = {
@@ -229,7 +230,11 @@ def load_hand_spec(path: str | Path) -> HandSpec:
     if side not in ("left", "right"):
         raise DescriptionError(f"{p}: side must be 'left' or 'right', got {side!r}")
     base = p.parent
-    desc = resolve_description(str(doc["description"]), base, doc.get("description_extra"), str(doc["name"]))
+    raw = str(doc["description"])
+    desc = resolve_description(raw, base, doc.get("description_extra"), str(doc["name"]))
+    # a package's MJCF may use files elsewhere in its package (gymnasium's ../stls/hand)
+    pkg_rel = raw.partition("://")[2].partition("/")[2] if raw.startswith("package://") else ""
+    desc_root = desc.parents[len(Path(pkg_rel).parts) - 1] if pkg_rel else None
     if not desc.is_file():
         raise AssetNotFoundError(f"{p}: description file not found: {desc}")
     fmt: Literal["urdf", "mjcf"] = "mjcf" if desc.suffix.lower() == ".xml" else "urdf"
@@ -243,6 +248,7 @@ def load_hand_spec(path: str | Path) -> HandSpec:
         name=str(doc["name"]),
         side=side,
         description=desc,
+        description_root=desc_root,
         description_format=fmt,
         root_link=str(doc["root_link"]) if doc.get("root_link") else None,
         palm_link=str(doc["palm_link"]),

@@ -158,8 +158,9 @@ def compare_to_vendor(
            lies outside the vendor mesh.
     """
     if Path(vendor_urdf).suffix.lower() == ".xml":  # MJCF: meshes as MuJoCo compiles them
-        vendor = parse_mjcf(vendor_urdf, model.tree.root, model.spec.drop_root_joints)
-        meshes = mjcf_body_meshes(vendor_urdf, model.tree.root)
+        root_dir = trusted_root(model, vendor_urdf)
+        vendor = parse_mjcf(vendor_urdf, model.tree.root, model.spec.drop_root_joints, root_dir)
+        meshes = mjcf_body_meshes(vendor_urdf, model.tree.root, root_dir)
     else:
         vendor = load_vendor_tree(vendor_urdf, model.tree.root)
         meshes = body_meshes(vendor)
@@ -250,7 +251,16 @@ def fit_vendor_primitives(
     }
 
 
-def mjcf_body_meshes(mjcf: str | Path, root_body: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def trusted_root(model: HandModel, description: str | Path) -> Path | None:
+    """The folder a hand's own package:// MJCF may use files from (its package), when
+    ``description`` is that file; ``None`` (the file's folder) for any other file."""
+    same = Path(description).resolve() == Path(model.spec.description).resolve()
+    return model.spec.description_root if same else None
+
+
+def mjcf_body_meshes(
+    mjcf: str | Path, root_body: str, root_dir: Path | None = None
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Mesh geoms of every body below ``root_body`` of an MJCF file, merged per body.
 
     MuJoCo compiles the file (reading its meshes); each mesh geom's vertices are placed in
@@ -263,7 +273,7 @@ def mjcf_body_meshes(mjcf: str | Path, root_body: str) -> dict[str, tuple[np.nda
 
     from synmandex.hands.description import _quat_wxyz_to_matrix, compile_mjcf
 
-    m, names = compile_mjcf(mjcf, root_body)
+    m, names = compile_mjcf(mjcf, root_body, root_dir)
     keep = {names.index(root_body)}
     for b in range(names.index(root_body) + 1, m.nbody):
         if int(m.body_parentid[b]) in keep:

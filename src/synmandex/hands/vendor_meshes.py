@@ -85,14 +85,21 @@ def load_vendor_meshes(
         MeshError: a mesh file cannot be read.
     """
     from synmandex.hands.description import parse_mjcf
-    from synmandex.hands.vendor import _joint_map, body_meshes, load_vendor_tree, mjcf_body_meshes
+    from synmandex.hands.vendor import (
+        _joint_map,
+        body_meshes,
+        load_vendor_tree,
+        mjcf_body_meshes,
+        trusted_root,
+    )
 
     if not (isinstance(samples_per_link, int) and samples_per_link >= 0):
         raise ShapeError(f"samples_per_link must be an integer >= 0, got {samples_per_link!r}")
     path = Path(vendor_urdf)
     if path.suffix.lower() == ".xml":
-        vendor = parse_mjcf(path, model.tree.root, model.spec.drop_root_joints)
-        meshes = mjcf_body_meshes(path, model.tree.root)
+        root_dir = trusted_root(model, path)
+        vendor = parse_mjcf(path, model.tree.root, model.spec.drop_root_joints, root_dir)
+        meshes = mjcf_body_meshes(path, model.tree.root, root_dir)
     else:
         vendor = load_vendor_tree(path, model.tree.root)
         meshes = body_meshes(vendor)
