@@ -64,3 +64,50 @@ def test_unusable_torch_device(tmp_path: Path, capsys: pytest.CaptureFixture[str
     _fails_cleanly([*argv, "--device", "cuda:7"], capsys, "device 'cuda:7'")
     _fails_cleanly([*argv, "--device", "gpu"], capsys, "is not a torch device")
     assert not (tmp_path / "g").exists()
+
+
+def test_binary_urdf_text(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A URDF of random bytes used to raise UnicodeDecodeError."""
+    urdf = tmp_path / "noise.urdf"
+    urdf.write_bytes(bytes(range(256)) * 8)
+    out = str(tmp_path / "o.yaml")
+    _fails_cleanly(["hands", "fit-primitives", str(urdf), "--out", out], capsys, "not well-formed XML")
+    _fails_cleanly(
+        ["hands", "export-kinematics", str(urdf), "--out", out, "--root", "base"],
+        capsys,
+        "not well-formed XML",
+    )
+
+
+def test_urdf_mesh_of_random_bytes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A link mesh of random bytes used to raise ValueError (zero-size array)."""
+    (tmp_path / "m.stl").write_bytes(bytes(range(256)) * 12)
+    urdf = tmp_path / "r.urdf"
+    urdf.write_text(
+        '<robot name="r"><link name="base"><collision><geometry><mesh filename="m.stl"/></geometry>'
+        "</collision></link></robot>"
+    )
+    line = _fails_cleanly(
+        ["hands", "fit-primitives", str(urdf), "--out", str(tmp_path / "o.yaml")],
+        capsys,
+        "holds no finite triangles",
+    )
+    assert "link 'base'" in line
+
+
+def test_max_capsules_zero_names_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 22, item 9: ``--max-capsules 0`` named min_capsules."""
+    urdf = tmp_path / "r.urdf"
+    urdf.write_text('<robot name="r"><link name="base"/></robot>')
+    argv = ["hands", "fit-primitives", str(urdf), "--out", str(tmp_path / "o.yaml"), "--max-capsules", "0"]
+    assert _fails_cleanly(argv, capsys, "max_capsules=0").startswith("error: max_capsules must be")
+
+
+def test_a_directory_passed_as_a_mesh(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 22, item 9: a directory was reported as "not found"."""
+    folder = tmp_path / "scan.obj"
+    folder.mkdir()
+    line = _fails_cleanly(
+        ["objects", "prepare", str(folder), "--out", str(tmp_path / "o")], capsys, "is a directory"
+    )
+    assert "not found" not in line
