@@ -358,12 +358,12 @@ def _check_extent(extent: float, config: LoadConfig, source: str) -> None:
         )
         raise MeshError(
             f"{source}: object is {extent:.3g} m across, more than max_extent_m={config.max_extent_m} m; "
-            f"check the units (units={config.units!r}; read as {hint})"
+            f"check the units (units={config.units!r}; read as {hint}), or raise LoadConfig.max_extent_m"
         )
     if extent < config.min_extent_m:
         raise MeshError(
             f"{source}: object is {extent:.3g} m across, less than min_extent_m={config.min_extent_m} m; "
-            f"check the units (units={config.units!r})"
+            f"check the units (units={config.units!r}), or lower LoadConfig.min_extent_m"
         )
 
 
