@@ -211,7 +211,7 @@ def test_cli_generate_sim_preset(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 
     def fake_generate(objects: list[str], cfg: GenerateConfig, out: Path, **kw: Any) -> SimpleNamespace:
         seen.append(cfg)
-        return SimpleNamespace(line=lambda: "ok")
+        return SimpleNamespace(line=lambda: "ok", failed=())
 
     monkeypatch.setattr(run_module, "generate", fake_generate)
     args = ["generate", "--objects", "box", "--mode", "right", "--out", str(tmp_path / "run"), "--no-html"]
