@@ -6,8 +6,11 @@ per class: 25 objects), the same budget (seeds, iterations, mode) for ``--prior 
 grounding, FC %, contact %, penetration; IK % and lift % over all proposals and over the
 stage before; the paper's rates (``paper_rates``, percent: FC among optimised, IK and lift
 among grounded, ..., :class:`~synmandex.dataset.rates.FunnelRates`); admitted per object;
-wall seconds, and object seconds per admitted demonstration. Runs resume (``--out`` keeps
-them), so an interrupted benchmark continues where it stopped.
+wall seconds, and object seconds per admitted demonstration; the keypoint human-likeness
+(``humanlike``, docs/metrics.md: mean and median mm to the nearest held-out synthesised human
+grasps of the same object, lower is more human-like) of the admitted, the grounded and all
+candidates (``--no-humanlike`` skips it; the reference sets are cached). Runs resume (``--out``
+keeps them), so an interrupted benchmark continues where it stopped.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_generate.py --seeds 24 --out bench_out/generate
 """
@@ -24,6 +27,13 @@ from typing import Any
 import numpy as np
 
 from _common import first_instances, machine
+
+
+def humanlike(run: Path) -> dict[str, Any]:
+    """The keypoint human-likeness summary of a run (synmandex.metrics.humanlike)."""
+    from synmandex.metrics.humanlike import score_run
+
+    return score_run(run).summary()
 
 
 def rows(run: Path) -> dict[str, Any]:
@@ -77,6 +87,7 @@ def main() -> None:
     ap.add_argument("--checkpoint", default=None, help="a prior checkpoint instead of the shipped one")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("bench_out/generate"))
+    ap.add_argument("--no-humanlike", action="store_true", help="skip the human-likeness scores")
     args = ap.parse_args()
 
     from synmandex.pipeline.config import GenerateConfig
@@ -99,6 +110,9 @@ def main() -> None:
         s = generate(objects, cfg, run, resume=True, workers=args.workers, html=False)
         out[prior] = rows(run) | {"seconds_this_call": round(time.perf_counter() - t0, 1),
                                   "resumed_objects": len(s.skipped)}  # fmt: skip
+        if not args.no_humanlike:
+            t1 = time.perf_counter()
+            out[prior]["humanlike"] = humanlike(run) | {"seconds": round(time.perf_counter() - t1, 1)}
         print(json.dumps({prior: out[prior]}), flush=True)
     print(json.dumps(out, indent=2))
 

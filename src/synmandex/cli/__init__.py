@@ -32,6 +32,7 @@ def build_app() -> typer.Typer:
         grasp,
         hands,
         human,
+        metrics,
         objects,
         prior,
         retarget,
@@ -65,6 +66,7 @@ def build_app() -> typer.Typer:
     arm.register(app)
     generate.register(app)
     dataset.register(app)
+    metrics.register(app)
     return app
 
 
