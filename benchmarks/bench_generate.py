@@ -9,8 +9,11 @@ among grounded, ..., :class:`~synmandex.dataset.rates.FunnelRates`); admitted pe
 wall seconds, and object seconds per admitted demonstration; the keypoint human-likeness
 (``humanlike``, docs/metrics.md: mean and median mm to the nearest held-out synthesised human
 grasps of the same object, lower is more human-like) of the admitted, the grounded and all
-candidates (``--no-humanlike`` skips it; the reference sets are cached). Runs resume (``--out``
-keeps them), so an interrupted benchmark continues where it stopped.
+candidates, per object too, and with both ``human`` and ``random`` rows their object-by-object
+comparison (``humanlike_human_vs_random``: over the objects where both admit, the mean of the
+per-object means and on how many the human prior scores lower); ``--no-humanlike`` skips it
+(the reference sets are cached). Runs resume (``--out`` keeps them), so an interrupted
+benchmark continues where it stopped.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_generate.py --seeds 24 --out bench_out/generate
 """
@@ -114,6 +117,11 @@ def main() -> None:
             t1 = time.perf_counter()
             out[prior]["humanlike"] = humanlike(run) | {"seconds": round(time.perf_counter() - t1, 1)}
         print(json.dumps({prior: out[prior]}), flush=True)
+    if not args.no_humanlike and "human" in out and "random" in out:
+        from synmandex.metrics.humanlike import paired_comparison
+
+        a, b = out["human"]["humanlike"], out["random"]["humanlike"]
+        out["humanlike_human_vs_random"] = {g: paired_comparison(a, b, g) for g in ("admitted", "grounded")}
     print(json.dumps(out, indent=2))
 
 

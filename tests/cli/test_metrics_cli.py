@@ -28,7 +28,7 @@ def test_humanlike_json_and_text(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert main([*args, "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
     assert s["admitted"] == {"n": 2, "n_scored": 2, "mean_mm": 2.0, "median_mm": 2.0}
-    assert s["references"]["mug-7"]["hash"] == refs.content_hash
+    assert s["objects"]["mug-7"]["reference_hash"] == refs.content_hash
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "admitted" in out

@@ -29,6 +29,7 @@ from synmandex.metrics.humanlike import (
     load_reference_set,
     mirror_object,
     nearest_mean,
+    paired_comparison,
     reached,
     reference_object_seed,
     reference_set,
@@ -193,7 +194,18 @@ def test_score_run_reads_cached_references_and_summarises(right: HandModel, tmp_
     assert s["admitted"] == {"n": 2, "n_scored": 2, "mean_mm": 2.0, "median_mm": 2.0}
     assert s["grounded"]["n"] == 3
     assert s["proposals"]["n"] == 4
-    assert s["references"] == {"mug-7": {"hash": refs.content_hash, "rows": 4}}
+    assert s["objects"] == {
+        "mug-7": {
+            "reference_hash": refs.content_hash,
+            "reference_rows": 4,
+            "admitted_mean_mm": 2.0,
+            "grounded_mean_mm": 2.0,
+        }
+    }
+    other = {"objects": {"mug-7": {**s["objects"]["mug-7"], "admitted_mean_mm": 5.0}, "box-1": {}}}
+    assert paired_comparison(s, other) == {
+        "group": "admitted", "objects": 1, "a_mean_mm": 2.0, "b_mean_mm": 5.0, "a_lower_on": 1,
+    }  # fmt: skip
 
 
 def test_reference_file_round_trip_and_corruption(tmp_path: Path) -> None:

@@ -77,6 +77,7 @@ __all__ = [
     "load_reference_set",
     "mirror_object",
     "nearest_mean",
+    "paired_comparison",
     "reference_object_seed",
     "reference_set",
     "robot_keypoints",
@@ -663,7 +664,8 @@ class RunHumanlike:
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready: per group (``admitted``, ``grounded``, ``proposals``) n, n_scored, mean and
-        median mm; the reference config hash and each object's reference hash and row count."""
+        median mm; the reference config hash; per object its reference hash and rows and the
+        mean of its admitted and grounded candidates (None where it has none)."""
         return {
             "admitted": _stats(self.grasp_mm("lift_admitted")),
             "grounded": _stats(self.grasp_mm("grounded")),
@@ -672,10 +674,43 @@ class RunHumanlike:
             "stage": self.config.stage,
             "scale": self.config.scale,
             "reference_config_hash": self.config.references.config_hash(),
-            "references": {
-                o.name: {"hash": o.scores.reference_hash, "rows": o.n_reference_rows} for o in self.objects
-            },
+            "objects": {o.name: _object_summary(o) for o in self.objects},
         }
+
+
+def _object_summary(o: ObjectHumanlike) -> dict[str, Any]:
+    def mean(stage: str) -> float | None:
+        x = o.scores.grasp_mm[reached(o.first_failed, stage)]
+        x = x[np.isfinite(x)]
+        return round(float(x.mean()), 2) if x.size else None
+
+    return {
+        "reference_hash": o.scores.reference_hash,
+        "reference_rows": o.n_reference_rows,
+        "admitted_mean_mm": mean("lift_admitted"),
+        "grounded_mean_mm": mean("grounded"),
+    }
+
+
+def paired_comparison(a: dict[str, Any], b: dict[str, Any], group: str = "admitted") -> dict[str, Any]:
+    """Two runs' :meth:`RunHumanlike.summary` compared object by object (the objects where both
+    have a ``group`` mean: ``admitted`` or ``grounded``): the mean over those objects of each
+    run's per-object mean, and on how many objects ``a`` scores lower (more human-like)."""
+    key = f"{group}_mean_mm"
+    both = [
+        n
+        for n, o in a["objects"].items()
+        if o[key] is not None and b["objects"].get(n, {}).get(key) is not None
+    ]
+    ma = [a["objects"][n][key] for n in both]
+    mb = [b["objects"][n][key] for n in both]
+    return {
+        "group": group,
+        "objects": len(both),
+        "a_mean_mm": round(float(np.mean(ma)), 2) if both else None,
+        "b_mean_mm": round(float(np.mean(mb)), 2) if both else None,
+        "a_lower_on": sum(x < y for x, y in zip(ma, mb, strict=True)),
+    }
 
 
 def score_run(
