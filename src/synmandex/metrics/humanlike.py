@@ -58,7 +58,7 @@ from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 import numpy as np
 import torch
 
-from synmandex.config import Config, require_positive
+from synmandex.config import Config
 from synmandex.errors import ConfigError, DatasetError, NonFiniteError, ShapeError
 from synmandex.human.synthesis import SynthConfig
 
@@ -151,7 +151,6 @@ class HumanlikeConfig(Config):
     def __post_init__(self) -> None:
         if not isinstance(self.k, int) or self.k < 1:
             raise ConfigError(f"k must be an integer >= 1, got {self.k=}")
-        require_positive("k", self.k)
         if self.stage not in ("grasp", "pregrasp"):
             raise ConfigError(f"stage must be one of ['grasp', 'pregrasp'], got {self.stage=}")
         if self.scale not in ("robot", "none"):
