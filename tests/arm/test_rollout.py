@@ -101,17 +101,18 @@ def test_unreachable_and_obstructed_grasps_are_labelled(box: PreparedObject) -> 
     assert plan.label[1] == "wrist_unreachable"
     assert plan.label[2] == "approach_collision"
     # the default approaches try again from above: the same grasp is then approached downwards
-    plan_up = plan_rollouts(
-        arms, [np.stack(tasks)], [q], T_wo, box.sdf, cfg, torch.Generator().manual_seed(0)
-    )
-    assert plan_up.label == (None, "wrist_unreachable", None)
-    pre = arms[0].wrist_pose(torch.as_tensor(plan_up.q_arm_pre[0])).numpy()  # (3, 4, 4)
-    np.testing.assert_allclose(
-        pre[2, :3, 3], T_up[:3, 3] + [0.0, 0.0, cfg.rollout.pregrasp_backoff_m], atol=5e-3
-    )
+    # (the blocked one last, past the 16 palm capsules: rows index the per-candidate buffers only)
+    tasks_up = [Ts[0], T_far, *[Ts[0]] * 16, T_up]
+    q_up = np.stack([qs[0]] * len(tasks_up))
+    gen = torch.Generator().manual_seed(0)
+    plan_up = plan_rollouts(arms, [np.stack(tasks_up)], [q_up], T_wo, box.sdf, cfg, gen)
+    assert plan_up.label == (None, "wrist_unreachable", *[None] * 16, None)
+    pre = arms[0].wrist_pose(torch.as_tensor(plan_up.q_arm_pre[0])).numpy()  # (19, 4, 4)
+    above = np.array([0.0, 0.0, cfg.rollout.pregrasp_backoff_m])
+    np.testing.assert_allclose(pre[-1, :3, 3], T_up[:3, 3] + above, atol=5e-3)
     # a candidate the first approach suits keeps exactly the first approach's pre-grasp
     np.testing.assert_array_equal(plan_up.q_arm_pre[0][0], plan.q_arm_pre[0][0])
-    np.testing.assert_array_equal(plan_up.q_arm_grasp[0], plan.q_arm_grasp[0])
+    np.testing.assert_array_equal(plan_up.q_arm_grasp[0][0], plan.q_arm_grasp[0][0])
     scene = ArmScene(arm_scene_xml(arms, cfg.layout, box.convex_parts, box.mass, cfg.rollout), arms)
     r = execute_rollout(scene, plan, 1, cfg)
     assert r.label == "wrist_unreachable"

@@ -47,6 +47,7 @@ from synmandex.arm.ik import (
     _evaluate,
     _expand,
     _pair_clearance,
+    _rows,
     build_ik_problem,
     solve_ik,
 )
@@ -258,7 +259,7 @@ def _choose_approaches(
             generator,
             [x[todo] for x in init],
         )
-        tg_k = [_rows_targets(tg, todo) for tg in tgs]
+        tg_k = [_rows(tg, todo) for tg in tgs]
         clear_k = _approach_clear(
             arms, tg_k, sub, wrist, ik_k, ik_g, todo, rc.path_checks, tol, cfg.ik.kernels
         )
@@ -305,10 +306,6 @@ def _rows_scene(scene: SceneGeometry, idx: torch.Tensor) -> SceneGeometry:
     if scene.T_world_object is None or scene.T_world_object.ndim != 3:
         return scene
     return dataclasses.replace(scene, T_world_object=scene.T_world_object[idx])
-
-
-def _rows_targets(tg: ArmTargets, idx: torch.Tensor) -> ArmTargets:
-    return ArmTargets(**{f.name: getattr(tg, f.name)[idx] for f in dataclasses.fields(tg)})
 
 
 def _rows_ik(ik: IKResult, idx: torch.Tensor) -> IKResult:
