@@ -73,6 +73,7 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, default=None)
     ap.add_argument("--mode", default="bimanual")
     ap.add_argument("--classes", type=int, default=25)
+    ap.add_argument("--only", default=None, help="comma-separated class names among those (mug,phone,...)")
     ap.add_argument("--priors", default="human,random,retarget-only")
     ap.add_argument("--checkpoint", default=None, help="a prior checkpoint instead of the shipped one")
     ap.add_argument("--workers", type=int, default=2)
@@ -83,6 +84,12 @@ def main() -> None:
     from synmandex.pipeline.run import generate
 
     objects = first_instances(args.classes)
+    if args.only is not None:
+        want = args.only.split(",")
+        unknown = sorted(set(want) - {o.split("/")[0] for o in objects})
+        if unknown:
+            ap.error(f"--only: unknown classes {unknown}; known: {[o.split('/')[0] for o in objects]}")
+        objects = [o for o in objects if o.split("/")[0] in want]
     out: dict[str, Any] = {"machine": machine(), "objects": objects, "seeds": args.seeds, "mode": args.mode}
     for prior in args.priors.split(","):
         cfg = GenerateConfig(mode=args.mode, prior=prior, seeds=args.seeds)  # type: ignore[arg-type]

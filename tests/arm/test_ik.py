@@ -248,3 +248,32 @@ def test_solver_stops_when_the_projected_step_is_tiny(arm: ArmHand, monkeypatch:
     # started at the solution: one evaluation of the start, a few steps, the exact re-evaluation
     assert len(rows) <= 8 < local.iterations
     assert float((again.arms[0].q_arm - first.arms[0].q_arm).abs().max()) < 1e-5
+
+
+def test_hand_table_margin_does_not_pull_the_wrist_off_its_target(arm: ArmHand) -> None:
+    """A grasp whose fingertips are 3 mm above the table (a pinch of a thin object): the IK
+    keeps the arm ``collision_margin`` from the table and the hand ``hand_table_margin``, so
+    with the default 0 it reaches the wrist exactly, while a 10 mm hand margin would trade
+    wrist accuracy for clearance the grasp did not ask for."""
+    q = torch.tensor([[0.3, -1.2, 1.6, -2.0, -math.pi / 2, 0.0]], dtype=F64)
+    T, qh = arm.wrist_pose(q), arm.hand.q_open[None].double()
+    tg = build_ik_problem([arm], [T], [qh], FAR).targets[0]
+    z = (T[:, None, :3, :3] @ torch.cat([tg.cap_a, tg.cap_b], 1)[..., None])[..., 2, 0] + T[:, None, 2, 3]
+    lowest = float((z - tg.cap_r.repeat(1, 2)).min())
+    scene = SceneGeometry(table_height=lowest - 0.003)
+    Ca, C = arm.table_capsules.shape[0], tg.cap_r.shape[1]
+    rows = {}
+    for m in (0.0, 0.01):
+        cfg = IKConfig(mode="wrist", hand_table_margin=m)
+        tg_m = build_ik_problem([arm], [T], [qh], scene, cfg).targets[0]
+        rows[m] = _evaluate(arm, tg_m, scene, cfg, q).residual[0, 6 : 6 + Ca + C]
+        res = solve_ik(build_ik_problem([arm], [T], [qh], scene, cfg), torch.Generator().manual_seed(0))
+        err = float(res.arms[0].wrist_pos_err_m[0])
+        if m == 0.0:
+            assert bool(res.valid[0])
+            assert err < 1e-3
+        else:
+            assert err > 3e-3  # pushed up, away from the grasp
+    assert float(rows[0.0][Ca:].abs().max()) == 0.0  # the hand is 3 mm above the table
+    torch.testing.assert_close(rows[0.01][:Ca], rows[0.0][:Ca])  # the arm's rows do not change
+    assert float(rows[0.01][Ca:].max()) == pytest.approx(math.sqrt(100.0) * 0.007, rel=1e-6)

@@ -69,7 +69,8 @@ def _states(arm, tg, n: int, seed: int) -> torch.Tensor:  # type: ignore[no-unty
 @pytest.mark.parametrize("objects", ["per_row", "shared", "none"])
 def test_fused_evaluation_equals_the_torch_path(bimanual, mode: str, objects: str) -> None:  # type: ignore[no-untyped-def]
     cfg, arms, T, q, Two, box = bimanual
-    ik = dataclasses.replace(cfg.ik, mode=mode, collision_margin=0.05)  # many clearance rows active
+    # many clearance rows active, the hand's with a margin of its own
+    ik = dataclasses.replace(cfg.ik, mode=mode, collision_margin=0.05, hand_table_margin=0.03)
     h = cfg.layout.table_height
     scene = {
         "per_row": SceneGeometry(h, box.sdf, Two),
@@ -96,7 +97,7 @@ def test_fused_evaluation_equals_the_torch_path(bimanual, mode: str, objects: st
 
 def test_fused_jacobian_matches_finite_differences(bimanual) -> None:  # type: ignore[no-untyped-def]
     cfg, arms, T, q, Two, box = bimanual
-    ik = dataclasses.replace(cfg.ik, collision_margin=0.05)
+    ik = dataclasses.replace(cfg.ik, collision_margin=0.05, hand_table_margin=0.03)
     scene = SceneGeometry(cfg.layout.table_height, box.sdf, Two)
     arm = arms[1]
     tg = build_ik_problem([arm], [T[1]], [q[1]], scene, ik).targets[0]
@@ -117,7 +118,7 @@ def test_fused_jacobian_matches_finite_differences(bimanual) -> None:  # type: i
     J[:, rot] = 0.0
     res = ev.residual.clone()
     res[:, rot] = 0.0
-    ev_no_rot = dataclasses.replace(cfg.ik, lambda_rot=0.0, collision_margin=0.05)
+    ev_no_rot = dataclasses.replace(ik, lambda_rot=0.0)
     ev0 = _evaluate_fused(arm, tg, scene, ev_no_rot, x)
     torch.testing.assert_close(ev0.JtJ, J.transpose(1, 2) @ J, rtol=1e-4, atol=1e-4)
     torch.testing.assert_close(ev0.Jtr, (J.transpose(1, 2) @ res[..., None])[..., 0], rtol=1e-4, atol=1e-5)

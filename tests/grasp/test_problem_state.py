@@ -266,3 +266,44 @@ def test_config_validation() -> None:
         dataclasses.replace(CFG.init, pinch_support_radius_m=0.0)
     with pytest.raises(ConfigError, match="lateral_offset_max must lie in"):
         dataclasses.replace(CFG.init, lateral_offset_max=-0.1)
+
+
+def _fingers_down(p, xhand, gap_m: float):  # type: ignore[no-untyped-def]
+    """An open hand with the fingers pointing straight down (-z, object frame) and the table
+    plane ``gap_m`` below its lowest fingertip capsule; the state and the table."""
+    T = torch.eye(4, dtype=torch.float64)[None]
+    q = xhand.q_open[None].double()
+    s = state_from_poses(p, [T], [q])
+    fk = xhand.forward_kinematics(q, T)
+    d = xhand.plane_distance(fk, torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64))[0]  # (C,) to z = 0
+    tip = xhand.fingertip_capsule_mask
+    return s, TablePlane((0.0, 0.0, 1.0), float(d[tip].min()) - gap_m), d - float(d[tip].min()) + gap_m
+
+
+def test_fingertips_keep_their_own_table_margin(apple, xhand) -> None:  # type: ignore[no-untyped-def]
+    """A pinch of a thin part puts the fingertips close to the table: with
+    ``table_margin_tip_m`` they may come within it while the palm and the rest of the hand
+    keep ``table_margin_m``."""
+    from synmandex.grasp.config import EnergyConfig
+    from synmandex.grasp.objective import evaluate_energy
+
+    base = build_grasp_problem([xhand], apple, CFG)
+    s, table, clearance = _fingers_down(base, xhand, 0.003)
+    tip = xhand.fingertip_capsule_mask
+    assert float(clearance[~tip].min()) > 0.012  # only the fingertips are within 12 mm
+    energies = {}
+    for tip_m in (None, 0.001, 0.005):
+        cfg = dataclasses.replace(CFG, energy=EnergyConfig(table_margin_m=0.012, table_margin_tip_m=tip_m))
+        p = build_grasp_problem([xhand], apple, cfg, table=table)
+        m = p.table_margins[0]
+        assert m.shape == tip.shape
+        assert bool((m[~tip] == 0.012).all())
+        assert bool((m[tip] == (0.012 if tip_m is None else tip_m)).all())
+        energies[tip_m] = float(evaluate_energy(p, s, s).table[0])
+    expected = float(torch.relu(0.012 - clearance).sum())
+    assert energies[None] == pytest.approx(expected, rel=1e-9)
+    assert expected > 0
+    assert energies[0.001] == 0.0  # 3 mm above the table is fine for a fingertip
+    assert energies[0.005] == pytest.approx(float(torch.relu(0.005 - clearance[tip]).sum()), rel=1e-9)
+    with pytest.raises(ConfigError, match="table_margin_tip_m"):
+        EnergyConfig(table_margin_tip_m=-0.001)

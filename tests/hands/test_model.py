@@ -226,3 +226,28 @@ def test_joint_limit_policy() -> None:
     torch.testing.assert_close(clamped.keypoints, hand.forward_kinematics(q_ok).keypoints)
     raw = hand.forward_kinematics(q, limits="ignore")
     assert not torch.allclose(raw.keypoints, clamped.keypoints)
+
+
+def test_fingertip_capsules_are_those_of_the_distal_phalanges(hand: HandModel) -> None:
+    mask = hand.fingertip_capsule_mask  # (C,)
+    link = hand.capsule_link_index
+    assert mask.shape == link.shape
+    assert mask.dtype == torch.bool
+    carriers = {hand.link_names[int(i)] for i in link[mask]}
+    # one carrying link per fingertip: the fingertip frame itself or its nearest ancestor with capsules
+    assert len(carriers) == len(hand.fingertip_links)
+    palm = hand.link_index(hand.spec.palm_link)
+    assert not bool(mask[link == palm].any())
+    assert bool(mask[torch.isin(link, link[mask])].all())  # every capsule of a carrying link
+
+
+def test_xhand_fingertip_capsules() -> None:
+    hand = get_hand("xhand_right")
+    carriers = {hand.link_names[int(i)] for i in hand.capsule_link_index[hand.fingertip_capsule_mask]}
+    assert carriers == {
+        "right_hand_thumb_rota_link2",
+        "right_hand_index_rota_link2",
+        "right_hand_mid_link2",
+        "right_hand_ring_link2",
+        "right_hand_pinky_link2",
+    }

@@ -272,3 +272,35 @@ def test_prior_pairs_keep_todays_bimanual_proposals(box_scene: tuple[object, np.
     c, _ = _human_proposals(obj, cfg, hands, torch.Generator().manual_seed(5), T_wo)  # type: ignore[arg-type]
     np.testing.assert_array_equal(c.T_pre, T_old)
     np.testing.assert_array_equal(c.q_pre, q_old)
+
+
+def test_prior_draws_again_until_enough_proposals_clear_the_table(
+    box_scene: tuple[object, np.ndarray],
+) -> None:
+    """With scene selection the prior draws again (at most ``max_draws`` times) while fewer
+    than ``seeds`` of its rows clear the table margin; the scores cover every drawn row."""
+    from synmandex.pipeline.funnel import _draw_prior, _hands, _prior
+
+    obj, T_wo = box_scene
+    hands = _hands(("xhand_right",))
+    got = {}
+    for margin in (0.0, 0.19):  # 19 cm: no grasp of a 5 cm box clears it
+        pc = ProposalConfig(oversample=2, max_draws=3, table_margin_m=margin)
+        cfg = GenerateConfig(mode="right", seeds=3, proposals=pc)
+        seconds = {"prior": 0.0, "scene": 0.0}
+        draws, score, why = _draw_prior(
+            _prior(None),
+            obj,
+            cfg,
+            hands,
+            torch.Generator().manual_seed(0),
+            T_wo,
+            seconds,  # type: ignore[arg-type]
+        )
+        assert score.shape == (len(why),) == (sum(len(r) for _, r in draws),)
+        assert seconds["prior"] > 0
+        assert seconds["scene"] > 0
+        got[margin] = (len(draws), sum(w == "" for w in why))
+    assert got[0.0][0] < 3
+    assert got[0.0][1] >= 3
+    assert got[0.19] == (3, 0)  # none clears: every draw was spent

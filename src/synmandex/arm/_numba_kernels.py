@@ -191,7 +191,8 @@ def evaluate_rows(
     T_obj: np.ndarray,  # (P or 1, 4, 4)
     has_obj: bool,
     geort: bool,
-    weights: np.ndarray,  # (9,) wr, wk, wc, margin, table height, wg, wh, lambda_reg, lambda_hand
+    weights: np.ndarray,  # (10,) wr, wk, wc, margin, table height, wg, wh, lambda_reg, lambda_hand,
+    # hand_margin (the hand capsules' table margin)
     res: np.ndarray,  # out (P, m)
     JtJ: np.ndarray,  # out (P, n, n)
     Jtr: np.ndarray,  # out (P, n)
@@ -205,7 +206,7 @@ def evaluate_rows(
     wr, wk, wc, margin, h, wg, wh = (
         weights[0], weights[1], weights[2], weights[3], weights[4], weights[5], weights[6]
     )  # fmt: skip
-    lam_reg, lam_hand = weights[7], weights[8]
+    lam_reg, lam_hand, hand_margin = weights[7], weights[8], weights[9]
     jr = np.zeros(n)
     z = np.empty((6, 3))
     o = np.empty((6, 3))
@@ -311,13 +312,14 @@ def evaluate_rows(
                     pt[i] = v
                 rad = hcap_r[p, hc]
                 nk = 6
+            mc = margin if cc < Ca else hand_margin
             d = (za if low_a else zb) - rad - h
             tmin = min(tmin, d)
-            act = margin - d > 0.0
+            act = mc - d > 0.0
             for k in range(6):
                 jz = z[k, 0] * (pt[1] - o[k, 1]) - z[k, 1] * (pt[0] - o[k, 0])
                 jr[k] = -wc * jz if (act and k < nk) else 0.0
-            add_row(p, row, wc * max(margin - d, 0.0), jr, 6, res, JtJ, Jtr)
+            add_row(p, row, wc * max(mc - d, 0.0), jr, 6, res, JtJ, Jtr)
             row += 1
         # object: SDF at three points along each arm capsule
         omin = np.inf

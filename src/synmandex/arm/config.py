@@ -103,6 +103,10 @@ class IKConfig(Config):
     + lambda_coll sum relu(margin - d)^2 + lambda_reg |q - q_home|^2 + lambda_hand |dtheta|^2``,
     over the 6 arm joints and (mode ``geort``) hand-joint offsets ``|dtheta| <= hand_delta_max``
     from the grasp's joints; mode ``wrist`` fixes the hand joints and drops the keypoint term.
+    ``margin`` is ``collision_margin`` for the arm's capsules (table and object) and
+    ``hand_table_margin`` for the hand's capsules against the table: the grasp fixes how close
+    the hand comes to the table (a pinch of a thin object puts the fingertips a millimetre
+    above it), and a larger hand margin would make IK miss the wrist target to keep it.
     Seeds: the closed-form branches of the wrist target plus ``random_seeds`` uniform draws.
     A problem stops early once its step (after projection onto the joint limits) is below
     ``step_tol`` (rad) in every joint; the seeds of a candidate that cost more than
@@ -132,6 +136,7 @@ class IKConfig(Config):
     lambda_hand: float = 1e-3
     hand_delta_max: float = 0.15
     collision_margin: float = 0.01
+    hand_table_margin: float = 0.0
     max_wrist_pos_m: float = 0.005
     max_wrist_rot_deg: float = 2.0
     max_keypoint_m: float = 0.01
@@ -165,6 +170,7 @@ class IKConfig(Config):
             "lambda_hand",
             "hand_delta_max",
             "collision_margin",
+            "hand_table_margin",
             "max_penetration_m",
             "max_limit_slack",
             "arm_arm_margin",

@@ -12,7 +12,8 @@ are small (``hand_delta_max``). :func:`solve_ik` then runs damped Gauss-Newton
    ``random_seeds`` uniform draws within the joint limits (``generator``);
 2. residual ``r`` (per arm): wrist position, ``sqrt(lambda_rot)`` x wrist rotation log,
    ``sqrt(lambda_kpt / N)`` x keypoint offsets, ``sqrt(lambda_coll)`` x ``relu(margin - d)``
-   for arm and hand capsules vs the table and arm capsules vs the object SDF, and the
+   for arm capsules (``collision_margin``) and hand capsules (``hand_table_margin``) vs the
+   table and arm capsules vs the object SDF, and the
    regularisers; its Jacobian analytically (``z_k x (p - o_k)`` for points moved by joint k,
    ``-z_k`` for the rotation rows, exact at zero rotation error; SDF gradients), accumulated
    as ``J^T J`` and ``J^T r``;
@@ -334,6 +335,7 @@ def _evaluate_fused(
             math.sqrt(cfg.lambda_hand),
             cfg.lambda_reg,
             cfg.lambda_hand,
+            cfg.hand_table_margin,
         ]
     )
     res = np.empty((P, m))
@@ -427,7 +429,7 @@ def _evaluate_torch(
         Jh = torch.einsum("pij,pnjk->pnik", T[:, :3, :3], tg.kp_jac).reshape(P, 3 * N, -1)
         add(wk * dk.reshape(P, -1), wk * Ja, wk * Jh)
     wc = math.sqrt(cfg.lambda_coll)
-    m = cfg.collision_margin
+    m, m_hand = cfg.collision_margin, cfg.hand_table_margin
     h = scene.table_height
     # table: arm capsules beyond the shoulder and every hand capsule (lower endpoint)
     caps = arm.arm_capsules(fk.arm)
@@ -448,8 +450,14 @@ def _evaluate_torch(
     low_a = za <= zb
     d_table = torch.where(low_a, za, zb) - radius - h  # (P, Ca + C)
     J_table = torch.where(low_a[..., None], Ja_z, Jb_z)  # (P, Ca + C, 6)
-    active = (m - d_table > 0).to(x.dtype)
-    add(wc * torch.relu(m - d_table), -wc * active[..., None] * J_table)
+    m_table = torch.cat(
+        [
+            torch.full((Ca,), m, dtype=x.dtype, device=x.device),
+            torch.full((C,), m_hand, dtype=x.dtype, device=x.device),
+        ]
+    )  # (Ca + C,): the arm keeps collision_margin, the hand hand_table_margin
+    active = (m_table - d_table > 0).to(x.dtype)
+    add(wc * torch.relu(m_table - d_table), -wc * active[..., None] * J_table)
     table = d_table.min(1).values
     obj = torch.full_like(table, math.inf)
     if scene.sdf is not None and scene.T_world_object is not None:

@@ -19,7 +19,10 @@ class EnergyConfig(Config):
     hand-into-object and object-into-hand overlap alike), object surface points inside the
     hand (``w_obj_in_hand``, off by default as the capsule term covers it), self
     collision (``w_self``) and hand-hand (``w_hand_hand``) below ``collision_margin_m``, and
-    the table plane (``w_table``: hand capsules closer than ``table_margin_m`` to it).
+    the table plane (``w_table``: hand capsules closer than ``table_margin_m`` to it; the
+    capsules of the fingertip-carrying distal phalanges closer than ``table_margin_tip_m``,
+    ``None``: ``table_margin_m`` as well, so that a pinch can reach the sides of a thin object
+    while the palm and the rest of the fingers keep their clearance).
     ``w_collision`` scales them all. The force-closure
     surrogate (:func:`~synmandex.grasp.energy.soft_fc_margin`) soft-maxes over wrenches at
     temperature ``fc_tau_wrench``, soft-mins over directions at ``fc_tau``, and discounts a
@@ -48,6 +51,7 @@ class EnergyConfig(Config):
     w_limits: float = 10.0
     collision_margin_m: float = 0.0
     table_margin_m: float = 0.0
+    table_margin_tip_m: float | None = None
     capsule_samples: int = 7
     fc_contact_soft_m: float = 0.005
     fc_active_only: bool = False
@@ -67,6 +71,8 @@ class EnergyConfig(Config):
                 require_non_negative(f.name, getattr(self, f.name))
         require_non_negative("collision_margin_m", self.collision_margin_m)
         require_non_negative("table_margin_m", self.table_margin_m)
+        if self.table_margin_tip_m is not None:
+            require_non_negative("table_margin_tip_m", self.table_margin_tip_m)
         if self.fc_separating_every < 1:
             raise ConfigError(f"fc_separating_every must be >= 1, got {self.fc_separating_every}")
         if self.fc_worst_directions == 1:

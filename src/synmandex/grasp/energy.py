@@ -321,12 +321,12 @@ def penetration_energy(signed_dist: torch.Tensor, mask: torch.Tensor | None = No
     return out
 
 
-def margin_energy(dist: torch.Tensor, margin: float = 0.0) -> torch.Tensor:
+def margin_energy(dist: torch.Tensor, margin: float | torch.Tensor = 0.0) -> torch.Tensor:
     """Hinge on distances that must exceed ``margin``: ``sum relu(margin - d)``.
 
     Args:
         dist: (B, N) distances (e.g. self-collision pairs, hand-to-table).
-        margin: required clearance (metres).
+        margin: required clearance (metres), one for all or (N,) one per distance.
 
     Returns:
         (B,).

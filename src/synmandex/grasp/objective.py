@@ -254,8 +254,8 @@ def evaluate_energy_and_wrenches(
         self_c = self_c + margin_energy(hand.self_collision_distance(fk), w.collision_margin_m)
         if problem.table is not None:
             n = torch.tensor(problem.table.normal, dtype=problem.dtype, device=problem.device)
-            dist = hand.plane_distance(fk, n, problem.table.offset)
-            table_e = table_e + margin_energy(dist, problem.config.energy.table_margin_m)
+            dist = hand.plane_distance(fk, n, problem.table.offset)  # (B, C)
+            table_e = table_e + margin_energy(dist, problem.table_margins[h])
         rc = region_contacts(
             problem.regions[h], aq.sdf, aq.grad, axis_pts, axis_r, w.capsule_samples, requery=problem.sdf
         )

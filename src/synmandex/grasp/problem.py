@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from synmandex.errors import ConfigError
-from synmandex.grasp.config import GraspConfig
+from synmandex.grasp.config import EnergyConfig, GraspConfig
 from synmandex.grasp.energy import sphere_directions
 from synmandex.hands.model import HandModel
 from synmandex.objects.prepare import PreparedObject
@@ -69,6 +69,7 @@ class GraspProblem:
     radius: float  # characteristic length L: largest surface distance from the COM (m)
     centre: torch.Tensor  # (3,) bounding-sphere centre used by the initialiser
     table: TablePlane | None
+    table_margins: tuple[torch.Tensor, ...]  # per hand (C,): each capsule's clearance from the table
     fc_directions: torch.Tensor  # (Dir, 6)
     config: GraspConfig
     device: torch.device
@@ -81,6 +82,19 @@ class GraspProblem:
 
 
 _OPT_HANDS: dict[tuple[str, str, int, int], HandModel] = {}
+
+
+def table_margins(hand: HandModel, energy: EnergyConfig) -> torch.Tensor:
+    """The clearance (C,) float64 each of ``hand``'s capsules keeps from the table plane.
+
+    ``energy.table_margin_m`` for every capsule, ``energy.table_margin_tip_m`` (when set) for
+    those of the distal phalanges (:attr:`~synmandex.hands.model.HandModel.fingertip_capsule_mask`).
+    """
+    tip = hand.fingertip_capsule_mask  # (C,)
+    m = torch.full(tip.shape, energy.table_margin_m, dtype=torch.float64)
+    if energy.table_margin_tip_m is not None:
+        m[tip] = energy.table_margin_tip_m
+    return m
 
 
 def _sparse_hand(hand: HandModel, num_surface_points: int) -> HandModel:
@@ -166,6 +180,7 @@ def build_grasp_problem(
         radius=radius,
         centre=centre.to(dev, dtype),
         table=table,
+        table_margins=tuple(table_margins(h, cfg.energy).to(dev, dtype) for h in hands),
         fc_directions=sphere_directions(cfg.energy.fc_directions, dtype=dtype, device=dev),
         config=cfg,
         device=dev,

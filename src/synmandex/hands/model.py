@@ -668,6 +668,25 @@ class HandModel:
         """(C,) link index of every capsule."""
         return self._buffers64.cap_link.clone()
 
+    @property
+    def fingertip_capsule_mask(self) -> torch.Tensor:
+        """(C,) bool: the capsules of the links that carry the fingertips.
+
+        A fingertip is usually a frame without capsules on the distal phalanx; its capsules
+        are those of the nearest ancestor link that has some (the distal phalanx itself).
+        """
+        cap_link = self._buffers64.cap_link
+        has = set(cap_link.tolist())
+        parent = self._buffers_parent()
+        carriers = set()
+        for tip in self.fingertip_index:
+            lk = tip
+            while lk >= 0 and lk not in has:
+                lk = parent[lk]
+            if lk >= 0:
+                carriers.add(lk)
+        return torch.tensor([int(lk) in carriers for lk in cap_link.tolist()], dtype=torch.bool)
+
     # ------------------------------------------------------------------ kinematics
     def check_q(self, q: torch.Tensor, limits: LimitMode = "raise") -> torch.Tensor:
         """Validate ``q (B, J)`` and apply the limit policy (see the module docstring)."""

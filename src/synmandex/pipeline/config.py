@@ -24,7 +24,8 @@ class ProposalConfig(Config):
 
     ``checkpoint`` ``None`` is the shipped prior; ``ddim_steps`` and ``project_steps`` are
     those of ``synmandex prior sample``. A single-hand mode keeps the rows of its side and
-    draws again (at most ``max_draws`` times) until it has ``seeds`` of them.
+    draws again (at most ``max_draws`` times) until it has ``oversample x seeds`` of them
+    and, with ``oversample > 1``, until ``seeds`` of them clear the table margin.
 
     Scene-aware selection: the prior draws ``oversample`` times ``seeds`` proposals and the
     ``seeds`` best for the resting object and the arms are kept
@@ -77,9 +78,13 @@ class GenerateConfig(Config):
     gates (penetration, contact, FC), the floating-hand six-direction validation
     (``stable``), arm IK and the 36-DoF lift rollout. Before IK each candidate's object
     heading on the table is the best of ``placement_yaws`` headings for the arms (1: keep
-    the object's default heading). The default grasp settings keep the hands
-    ``table_margin_m`` = 12 mm above the table, beyond the arm IK's 10 mm collision margin,
-    so that IK does not trade wrist accuracy for table clearance. The floating-hand check
+    the object's default heading). The default grasp settings keep the palm and the
+    proximal phalanges ``table_margin_m`` = 12 mm above the table, beyond the arm IK's 10 mm
+    collision margin for the arm, and the fingertip-carrying distal phalanges
+    ``table_margin_tip_m`` = 1 mm, so that fingertips can pinch the sides of thin and low
+    objects (a phone, a hammer or a flute lying flat); the IK keeps no extra margin for the
+    hand (``IKConfig.hand_table_margin``), so it does not trade wrist accuracy for the
+    clearance the grasp chose. The floating-hand check
     approaches and squeezes with configurations derived from each grasp's contacts
     (``sim.derive.method = "contact"``, :mod:`synmandex.sim.derive`); with ``arm_pregrasp``
     ``"contact"`` the arms approach with those pre-grasp joints too, ``"open"`` with the hands
@@ -104,7 +109,9 @@ class GenerateConfig(Config):
     proposals: ProposalConfig = dataclasses.field(default_factory=ProposalConfig)
     retarget: RetargetConfig = dataclasses.field(default_factory=RetargetConfig)
     grasp: GraspConfig = dataclasses.field(
-        default_factory=lambda: GraspConfig(energy=EnergyConfig(table_margin_m=0.012))
+        default_factory=lambda: GraspConfig(
+            energy=EnergyConfig(table_margin_m=0.012, table_margin_tip_m=0.001)
+        )
     )
     sim: SimConfig = dataclasses.field(
         default_factory=lambda: SimConfig(derive=DeriveConfig(method="contact"))

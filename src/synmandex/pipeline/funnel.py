@@ -135,7 +135,6 @@ def _human_proposals(
     pairs of single-hand samples (:func:`~synmandex.pipeline.pairs.composed_proposals`),
     scored and rejected the same way (and for overlapping hands).
     """
-    from synmandex.human.prior.pregrasp import ProjectConfig, sample_pregrasps
     from synmandex.retarget.pregrasps import retarget_grasp_set, seed_rows
 
     N, H = cfg.seeds, len(hands)
@@ -145,7 +144,6 @@ def _human_proposals(
     model = _prior(cfg.proposals.checkpoint)
     pc = cfg.proposals
     M = N * pc.oversample
-    draws: list[tuple[HumanGraspSet, np.ndarray]] = []  # (sample, its rows (k, H))
     seconds = {"prior": 0.0, "retarget": 0.0, "scene": 0.0}
     composed = H == 2 and pc.pairs == "composed"
     if composed:
@@ -154,26 +152,14 @@ def _human_proposals(
         comp = composed_proposals(
             model, obj, N, pc, hands, gen, T_world_object, cfg.arm_config.layout, cfg.placement_yaws
         )
-        draws.append((comp.grasps, scene.human_seed_rows(comp.grasps, sides)))
+        draws = [(comp.grasps, scene.human_seed_rows(comp.grasps, sides))]  # (sample, its rows (k, H))
         score, why, keep = comp.score, comp.why, np.arange(len(comp.score))
         seconds.update(comp.seconds)
-    for _ in range(0 if composed else pc.max_draws):
-        t0 = time.perf_counter()
-        sample = sample_pregrasps(
-            model, obj, M, gen, bimanual=H == 2, num_steps=pc.ddim_steps,
-            project=ProjectConfig(steps=pc.project_steps),
-        )  # fmt: skip
-        seconds["prior"] += time.perf_counter() - t0
-        draws.append((sample.grasps, scene.human_seed_rows(sample.grasps, sides)))
-        if sum(len(r) for _, r in draws) >= M:
-            break
-    if not composed:
-        t0 = time.perf_counter()
-        score, why = _scene_scores(draws, cfg, hands, T_world_object)  # (B,), B rows
+    else:
+        draws, score, why = _draw_prior(model, obj, cfg, hands, gen, T_world_object, seconds)
         keep = np.arange(min(N, len(score)))
         if pc.oversample > 1:
             keep = scene.select_proposals(score, N, gen)
-        seconds["scene"] = time.perf_counter() - t0
     T_rows: list[np.ndarray] = []
     q_rows: list[np.ndarray] = []
     self_d: list[np.ndarray] = []
@@ -223,6 +209,56 @@ def _human_proposals(
         elif sd[i] < 0:
             c.fail(i, "retarget", f"the open pre-grasp collides with itself ({sd[i] * 1000:.1f} mm)")
     return c, seconds
+
+
+def _draw_prior(
+    model: PriorModel,
+    obj: PreparedObject,
+    cfg: GenerateConfig,
+    hands: Sequence[HandModel],
+    gen: torch.Generator,
+    T_world_object: np.ndarray,
+    seconds: dict[str, float],
+) -> tuple[list[tuple[HumanGraspSet, np.ndarray]], np.ndarray, list[str]]:
+    """Prior samples until there are ``oversample x seeds`` rows of the run's hands and, with
+    ``oversample > 1``, ``seeds`` of them clear the table margin, or ``max_draws`` draws.
+
+    Returns the draws (each a sample and its rows (k, H)), the scene score (B,) of all B rows
+    and why a row is rejected (``""``: kept); adds to ``seconds["prior"]`` and
+    ``seconds["scene"]``. Most of the prior's grasps of an object lying flat (a hammer)
+    wrap under it; drawing again finds the few that do not.
+    """
+    from synmandex.human.prior.pregrasp import ProjectConfig, sample_pregrasps
+
+    pc, N = cfg.proposals, cfg.seeds
+    M = N * pc.oversample
+    sides = tuple(h.side for h in hands)
+    draws: list[tuple[HumanGraspSet, np.ndarray]] = []
+    why: list[str] = []
+    score, scored = np.zeros(0), 0
+    for _ in range(pc.max_draws):
+        t0 = time.perf_counter()
+        sample = sample_pregrasps(
+            model, obj, M, gen, bimanual=len(hands) == 2, num_steps=pc.ddim_steps,
+            project=ProjectConfig(steps=pc.project_steps),
+        )  # fmt: skip
+        seconds["prior"] += time.perf_counter() - t0
+        draws.append((sample.grasps, scene.human_seed_rows(sample.grasps, sides)))
+        if sum(len(r) for _, r in draws) < M:
+            continue
+        if pc.oversample == 1:
+            break
+        t0 = time.perf_counter()
+        score, why = _scene_scores(draws, cfg, hands, T_world_object)  # (B,), B rows
+        scored = len(draws)
+        seconds["scene"] += time.perf_counter() - t0
+        if sum(w == "" for w in why) >= N:
+            break
+    if scored != len(draws):
+        t0 = time.perf_counter()
+        score, why = _scene_scores(draws, cfg, hands, T_world_object)
+        seconds["scene"] += time.perf_counter() - t0
+    return draws, score, why
 
 
 def _scene_scores(
