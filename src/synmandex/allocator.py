@@ -6,7 +6,7 @@ heap to the system once more than the trim threshold is free. Batched kernels al
 drop outputs of megabytes on every call (FK + 1024 surface points of 1024 hands is 12.5 MB a
 tensor), so each call then pays a page fault per 4 KiB page it writes: on the 2-core
 development machine that made writing 25 MB of fresh tensors take 18-28 ms instead of 4.2 ms
-(5963 minor faults per call instead of none; BENCHMARKS.md, "Hands"), and it moved the grasp
+(5963 minor faults per call instead of none; BENCHMARKS.md, "Robot hands"), and it moved the grasp
 optimiser's time by 10-25 % with the allocator's history.
 
 :func:`configure_allocator` sets fixed thresholds with ``mallopt``: allocations up to
