@@ -206,3 +206,62 @@ def test_fc_margin_gate(apple, xhand) -> None:  # type: ignore[no-untyped-def]
     assert ev2.valid.sum() <= ev.valid.sum()
     with pytest.raises(ConfigError, match="min_q_fc"):
         dataclasses.replace(FAST.gates, min_q_fc=-0.1)
+
+
+@pytest.fixture(scope="module")
+def valid_grasps(apple, xhand) -> GraspState:  # type: ignore[no-untyped-def]
+    """Optimised apple grasps that pass every gate."""
+    p = build_grasp_problem(
+        [xhand], apple, dataclasses.replace(GraspConfig(), optimizer=OptimizerConfig(150))
+    )
+    found = optimize(p, random_init(p, 8, torch.Generator().manual_seed(0)))
+    rows = torch.as_tensor(np.flatnonzero(evaluate_grasps(p, found.state).valid))
+    assert rows.numel() >= 2
+    return GraspState(
+        tuple(
+            HandState(h.t_object_wrist[rows], h.rot6d_object_wrist[rows], h.q[rows], h.active_regions[rows])
+            for h in found.state.hands
+        )
+    )
+
+
+def test_keep_valid_returns_a_gate_passing_iterate(apple, xhand, valid_grasps) -> None:  # type: ignore[no-untyped-def]
+    """Valid grasps optimised on with an energy that only pushes the hand away (a 5 mm
+    collision margin, no contact or force-closure terms) lose contact; ``keep_valid_every``
+    returns a gate-passing iterate instead."""
+    push = dataclasses.replace(
+        GraspConfig().energy, w_fc=0.0, w_contact=0.0, collision_margin_m=0.005, w_reg_wrist=0.0
+    )
+
+    def run(every: int):  # type: ignore[no-untyped-def]
+        slow = OptimizerConfig(40, 5e-4, 2e-3, 5e-3, keep_valid_every=every)
+        q = build_grasp_problem([xhand], apple, GraspConfig(energy=push, optimizer=slow))
+        return q, optimize(q, valid_grasps)
+
+    q0, plain = run(0)
+    assert not evaluate_grasps(q0, plain.state).valid.any()  # pushed off: every grasp lost
+    assert (plain.iteration == 40).all()
+    q1, kept = run(1)
+    assert evaluate_grasps(q1, kept.state).valid.all()
+    assert (kept.iteration < 40).all()
+
+
+def test_keep_valid_returns_the_largest_margin(apple, xhand, valid_grasps) -> None:  # type: ignore[no-untyped-def]
+    """Of the gate-passing iterates, the returned one has the largest Q_FC; where that is the
+    last iterate, the result is the plain optimiser's."""
+    p0 = build_grasp_problem([xhand], apple, GraspConfig(optimizer=OptimizerConfig(30, keep_valid_every=0)))
+    plain = optimize(p0, valid_grasps)
+    p1 = build_grasp_problem([xhand], apple, GraspConfig(optimizer=OptimizerConfig(30, keep_valid_every=1)))
+    kept = optimize(p1, valid_grasps)
+    ev0, ev1 = evaluate_grasps(p0, plain.state), evaluate_grasps(p1, kept.state)
+    ev_start = evaluate_grasps(p0, valid_grasps)
+    last = (kept.iteration == 30).numpy()
+    assert torch.equal(kept.state.hands[0].q[last], plain.state.hands[0].q[last])
+    assert ev1.valid.all()  # every start passes, so some iterate does
+    assert (ev1.g1 >= ev_start.g1).all()  # the start is one of the iterates
+    assert (ev1.g1[ev0.valid] >= ev0.g1[ev0.valid]).all()  # and so is the last
+
+
+def test_keep_valid_every_must_not_be_negative() -> None:
+    with pytest.raises(ConfigError, match="keep_valid_every"):
+        OptimizerConfig(keep_valid_every=-1)

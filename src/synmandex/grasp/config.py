@@ -84,17 +84,25 @@ class EnergyConfig(Config):
 
 @dataclasses.dataclass(frozen=True)
 class OptimizerConfig(Config):
-    """Adam on wrist translation, 6D wrist rotation and joints, with cosine step decay."""
+    """Adam on wrist translation, 6D wrist rotation and joints, with cosine step decay.
+
+    Every ``keep_valid_every`` iterations (0: never) and at the end the gates are evaluated;
+    each candidate returns, of its iterates that passed all three, the one of largest
+    ``Q_FC`` (the last iterate where none did; :func:`~synmandex.grasp.optimize.optimize`).
+    """
 
     iterations: int = 300
     lr_translation: float = 4e-3
     lr_rotation: float = 2e-2
     lr_joints: float = 3e-2
     final_lr_frac: float = 0.1
+    keep_valid_every: int = 5
 
     def __post_init__(self) -> None:
         if self.iterations < 0:
             raise ConfigError(f"iterations must be >= 0, got iterations={self.iterations}")
+        if self.keep_valid_every < 0:
+            raise ConfigError(f"keep_valid_every must be >= 0 (0: off), got {self.keep_valid_every}")
         for name in ("lr_translation", "lr_rotation", "lr_joints"):
             require_positive(name, getattr(self, name))
         require_in_range("final_lr_frac", self.final_lr_frac, 0.0, 1.0)

@@ -10,6 +10,7 @@ from collections.abc import Callable
 import torch
 
 from synmandex.grasp.energy import lowest_directions, separating_directions, worst_directions
+from synmandex.grasp.evaluate import evaluate_grasps
 from synmandex.grasp.objective import EnergyTerms, evaluate_energy, evaluate_energy_and_wrenches
 from synmandex.grasp.problem import GraspProblem
 from synmandex.grasp.state import GraspState, HandState
@@ -17,13 +18,19 @@ from synmandex.grasp.state import GraspState, HandState
 
 @dataclasses.dataclass(frozen=True)
 class OptimizeResult:
-    """Final variables, the initial ones, final energy terms, and timing."""
+    """Final variables, the initial ones, their energy terms, and timing.
+
+    ``iteration`` (B,) is the iteration each candidate's returned variables come from: the
+    number of iterations for the last iterate, less where an earlier iterate passed every
+    gate with a larger ``Q_FC`` (``OptimizerConfig.keep_valid_every``).
+    """
 
     state: GraspState
     init: GraspState
     energy: EnergyTerms
     history: tuple[float, ...]  # mean total energy every 10 iterations
     seconds: float
+    iteration: torch.Tensor
 
 
 def _track_worst(
@@ -77,7 +84,14 @@ def optimize(
 
     Steps: Adam on (wrist translation, 6D rotation, joints) per hand with a cosine-decayed
     learning rate per group; after each step the joints are clamped into their limits, so
-    the limits hold exactly at the end. Deterministic for a given device.
+    the limits hold exactly at the end. With ``keep_valid_every`` k > 0 the gates
+    (:func:`~synmandex.grasp.evaluate.evaluate_grasps`) are evaluated at the start, every k
+    iterations and at the end, and each candidate returns, of its iterates that passed every
+    gate, the one of largest force-closure margin ``Q_FC`` (the last iterate when none
+    passed): a grasp can pass the gates mid-run and lose force closure as the contact and
+    penetration terms trade against it, and a larger margin predicts the simulator
+    (docs/grasp.md, "Keeping the best gate-passing iterate").
+    Deterministic for a given device.
 
     Args:
         problem: the grasp problem.
@@ -120,6 +134,8 @@ def optimize(
     history: list[float] = []
     n_it = oc.iterations
     worst: torch.Tensor | None = None  # (B, K, 6) per-candidate worst wrench directions
+    kept = _KeptIterates(init.detach(), init.batch_size, oc.keep_valid_every, n_it)
+    kept.offer(problem, current, 0)
     for it in range(n_it):
         frac = 0.5 * (1 + math.cos(math.pi * it / max(n_it, 1)))
         for g, lr0 in zip(opt.param_groups, base_lrs, strict=True):
@@ -132,13 +148,68 @@ def optimize(
             for (_, _, q), (lo, hi) in zip(leaves, bounds, strict=True):
                 q.copy_(torch.maximum(torch.minimum(q, hi), lo))
             worst = _track_worst(problem, probe.wrenches, probe.weights, worst, it)
+            kept.offer(problem, current, it + 1)
         if it % 10 == 0:
             history.append(float(terms.total.detach().mean()))
             if progress is not None:
                 progress(it, n_it)
     with torch.no_grad():
-        final_state = current().detach()
+        final_state, iteration = kept.final(problem, current().detach())
         final = evaluate_energy(problem, final_state, init, worst)
     if progress is not None:
         progress(n_it, n_it)
-    return OptimizeResult(final_state, init, final, tuple(history), time.perf_counter() - t0)
+    return OptimizeResult(final_state, init, final, tuple(history), time.perf_counter() - t0, iteration)
+
+
+class _KeptIterates:
+    """Each candidate's gate-passing iterate of largest ``Q_FC`` (checked every ``every`` steps)."""
+
+    def __init__(self, init: GraspState, batch_size: int, every: int, n_it: int) -> None:
+        self.every, self.n_it = every, n_it
+        self.state = init
+        self.q_fc = torch.full((batch_size,), -math.inf, dtype=torch.float64)  # -inf: none kept
+        self.iteration = torch.full((batch_size,), n_it, dtype=torch.long)
+
+    def offer(self, problem: GraspProblem, current: Callable[[], GraspState], it: int) -> None:
+        """Evaluate the gates after ``it`` iterations; keep the passing iterates that beat the kept."""
+        if self.every == 0 or it % self.every or it == self.n_it:
+            return
+        state = current().detach()
+        better = self._better(problem, state)  # (B,)
+        self.state = _where(better.to(problem.device), state, self.state)
+        self.iteration = torch.where(better, it, self.iteration)
+
+    def final(self, problem: GraspProblem, last: GraspState) -> tuple[GraspState, torch.Tensor]:
+        """The last iterate, or the kept one where that passes the gates with a larger margin."""
+        if self.every == 0:
+            return last, self.iteration
+        use_last = self._better(problem, last) | torch.isinf(self.q_fc)  # (B,)
+        it = torch.where(use_last, self.n_it, self.iteration)
+        return _where(use_last.to(problem.device), last, self.state), it
+
+    def _better(self, problem: GraspProblem, state: GraspState) -> torch.Tensor:
+        """(B,) bool: ``state`` passes every gate with a larger ``Q_FC`` than the kept; records it."""
+        ev = evaluate_grasps(problem, state)
+        g1 = torch.as_tensor(ev.g1, dtype=torch.float64)
+        better = torch.as_tensor(ev.valid) & (g1 > self.q_fc)
+        self.q_fc = torch.where(better, g1, self.q_fc)
+        return better
+
+
+def _where(mask: torch.Tensor, a: GraspState, b: GraspState) -> GraspState:
+    """Per candidate (mask (B,)), the variables of ``a`` where True, else of ``b``."""
+
+    def pick(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        return torch.where(mask.view(-1, *([1] * (x.ndim - 1))), x, y)
+
+    return GraspState(
+        tuple(
+            HandState(
+                pick(ha.t_object_wrist, hb.t_object_wrist),
+                pick(ha.rot6d_object_wrist, hb.rot6d_object_wrist),
+                pick(ha.q, hb.q),
+                hb.active_regions,
+            )
+            for ha, hb in zip(a.hands, b.hands, strict=True)
+        )
+    )
