@@ -212,7 +212,7 @@ def test_fc_margin_gate(apple, xhand) -> None:  # type: ignore[no-untyped-def]
 def valid_grasps(apple, xhand) -> GraspState:  # type: ignore[no-untyped-def]
     """Optimised apple grasps that pass every gate."""
     p = build_grasp_problem(
-        [xhand], apple, dataclasses.replace(GraspConfig(), optimizer=OptimizerConfig(150))
+        [xhand], apple, dataclasses.replace(GraspConfig(), optimizer=OptimizerConfig(iterations=150))
     )
     found = optimize(p, random_init(p, 8, torch.Generator().manual_seed(0)))
     rows = torch.as_tensor(np.flatnonzero(evaluate_grasps(p, found.state).valid))
@@ -234,7 +234,9 @@ def test_keep_valid_returns_a_gate_passing_iterate(apple, xhand, valid_grasps) -
     )
 
     def run(every: int):  # type: ignore[no-untyped-def]
-        slow = OptimizerConfig(40, 5e-4, 2e-3, 5e-3, keep_valid_every=every)
+        slow = OptimizerConfig(
+            iterations=40, lr_translation=5e-4, lr_rotation=2e-3, lr_joints=5e-3, keep_valid_every=every
+        )
         q = build_grasp_problem([xhand], apple, GraspConfig(energy=push, optimizer=slow))
         return q, optimize(q, valid_grasps)
 
@@ -249,9 +251,13 @@ def test_keep_valid_returns_a_gate_passing_iterate(apple, xhand, valid_grasps) -
 def test_keep_valid_returns_the_largest_margin(apple, xhand, valid_grasps) -> None:  # type: ignore[no-untyped-def]
     """Of the gate-passing iterates, the returned one has the largest Q_FC; where that is the
     last iterate, the result is the plain optimiser's."""
-    p0 = build_grasp_problem([xhand], apple, GraspConfig(optimizer=OptimizerConfig(30, keep_valid_every=0)))
+    p0 = build_grasp_problem(
+        [xhand], apple, GraspConfig(optimizer=OptimizerConfig(iterations=30, keep_valid_every=0))
+    )
     plain = optimize(p0, valid_grasps)
-    p1 = build_grasp_problem([xhand], apple, GraspConfig(optimizer=OptimizerConfig(30, keep_valid_every=1)))
+    p1 = build_grasp_problem(
+        [xhand], apple, GraspConfig(optimizer=OptimizerConfig(iterations=30, keep_valid_every=1))
+    )
     kept = optimize(p1, valid_grasps)
     ev0, ev1 = evaluate_grasps(p0, plain.state), evaluate_grasps(p1, kept.state)
     ev_start = evaluate_grasps(p0, valid_grasps)

@@ -96,7 +96,7 @@ class OptimizerConfig(Config):
     lr_rotation: float = 2e-2
     lr_joints: float = 3e-2
     final_lr_frac: float = 0.1
-    keep_valid_every: int = 5
+    keep_valid_every: int = 10
 
     def __post_init__(self) -> None:
         if self.iterations < 0:
