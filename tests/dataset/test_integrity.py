@@ -114,7 +114,7 @@ def test_an_edited_commit_summary_is_reported_and_info_refuses_to_print_it(
     with pytest.raises(DatasetCorruptError, match="mug"):
         dataset_info(open_dataset(run))
     assert main(["dataset", "info", str(run)]) == 2
-    assert "object 'mug' is damaged" in capsys.readouterr().err
+    assert "the dataset is damaged: mug: attributes or metadata" in capsys.readouterr().err
 
 
 def test_the_root_meta_is_sealed(tmp_path: Path) -> None:

@@ -81,6 +81,24 @@ def test_report_html_tables_without_renders(run: Path) -> None:
     assert _pngs(page) == []
 
 
+def test_report_html_lists_the_objects_that_failed(tmp_path: Path) -> None:
+    """Issue 22, item 8: report.json had the objects that could not be prepared under
+    ``failed``; report.html did not show them."""
+    from synmandex.pipeline.config import GenerateConfig
+    from synmandex.pipeline.run import ObjectFailure, write_report
+
+    with DatasetWriter(tmp_path, META, fsync=False) as w:
+        w.write_object(make_entry())
+    bad = ObjectFailure("scan", "/data/scan.obj", "prepare", "MeshError", "/data/scan.obj: no <faces>")
+    write_report(tmp_path, GenerateConfig(), seconds=1.0, failed=[bad])
+    page = write_report_html(tmp_path, renders=False).read_text()
+    assert "<h2>Objects that could not be run (1, not in the dataset)</h2>" in page
+    row = '<td class="l">scan</td><td class="l">/data/scan.obj</td><td class="l">prepare</td>'
+    assert row + '<td class="l">MeshError</td><td class="l">/data/scan.obj: no &lt;faces&gt;</td>' in page
+    (tmp_path / "report.json").unlink()  # no report.json: no failures known, no section
+    assert "could not be run" not in write_report_html(tmp_path, renders=False).read_text()
+
+
 def test_report_html_has_renders_of_admitted_grasps_and_each_failure(run: Path) -> None:
     if os.environ.get("MUJOCO_GL") != "egl" or probe_render_backend("egl") is not None:
         pytest.skip("MUJOCO_GL=egl does not render here")

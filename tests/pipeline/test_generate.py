@@ -301,6 +301,26 @@ def test_resume_refuses_a_damaged_committed_object(tmp_path: Path) -> None:
     assert _tree(tmp_path) == before  # refused before any object was made
 
 
+def test_resume_does_not_check_the_sources_of_committed_objects(tmp_path: Path) -> None:
+    """A mesh moved after its object was committed used to block ``--resume`` (check_sources
+    looked at every source, though committed objects are not recomputed)."""
+    from dataset.synthetic import make_entry
+    from synmandex.dataset import DatasetWriter
+    from synmandex.pipeline.run import run_meta
+
+    cfg = tiny(seeds=2, iterations=2)
+    moved = tmp_path / "meshes" / "teapot.obj"  # never written: it was moved away
+    run = tmp_path / "run"
+    with DatasetWriter(run, run_meta(cfg), fsync=False) as w:
+        w.write_object(make_entry("teapot", hands=cfg.hand_names, source=str(moved)))
+    s = generate([str(moved)], cfg, run, resume=True, workers=1, html=False)
+    assert (s.skipped, s.generated, s.failed) == (("teapot",), (), ())
+    assert json.loads((run / "report.json").read_text())["per_object"]["teapot"]["funnel"]["proposals"] == 5
+    # a source still to be made is checked as before, and nothing starts
+    with pytest.raises(ConfigError, match=r"(?s)1 of 1 objects cannot be run.*kettle\.obj"):
+        generate([str(moved), str(tmp_path / "kettle.obj")], cfg, run, resume=True, workers=1, html=False)
+
+
 # ------------------------------------------------- issue 22, items 6 and 8: up front, isolated
 
 

@@ -75,6 +75,11 @@ def _under(folder: Path, node: str) -> dict[str, str]:
     )
 
 
+def _is_meta(rel: str) -> bool:
+    """Whether relative path ``rel`` is a node's ``zarr.json`` (not the sealed node's own)."""
+    return rel.endswith("/" + _META)
+
+
 def read_node_doc(folder: Path) -> dict[str, Any]:
     """A node's ``zarr.json`` parsed.
 
@@ -166,6 +171,7 @@ def check_seal(
     scope: str = "all",
     under: Sequence[str] | None = None,
     groups: Collection[str] = (),
+    metadata_only: bool = False,
 ) -> list[str]:
     """What no longer matches the seal in ``doc`` (the parsed ``zarr.json`` of ``folder``).
 
@@ -180,6 +186,9 @@ def check_seal(
             a reader of a few arrays; ``None``: every file.
         groups: nodes to call groups in the problems (a node holding other nodes is one
             anyway; the rest are arrays).
+        metadata_only: (``under=None``) check only the nodes' ``zarr.json`` files (names, shapes, dtypes,
+            codecs; a few kB), not the chunks: what a reader of the attributes needs to trust
+            that every array still means what it meant at commit.
 
     Returns:
         one line per problem, naming the array (or group, or attribute document) and the file:
@@ -195,6 +204,10 @@ def check_seal(
         keep = tuple(f"{u}/" for u in under)
         sealed = {rel: d for rel, d in sealed.items() if rel.startswith(keep)}
         present = {rel: d for u in under if (folder / u).is_dir() for rel, d in _under(folder, u).items()}
+    elif metadata_only:
+        sealed = {rel: d for rel, d in sealed.items() if _is_meta(rel)}
+        rels = (r for r in _files(str(folder)) if _is_meta(r)) if scope == "all" else sealed
+        present = {rel: _sha256_file(folder / rel) for rel in rels if (folder / rel).is_file()}
     elif scope == "all":
         present = file_digests(folder)
     else:
@@ -203,7 +216,9 @@ def check_seal(
     gone = [
         n
         for n in nodes
-        if f"{n}/{_META}" in missing and all(rel in missing for rel in sealed if rel.startswith(n + "/"))
+        if f"{n}/{_META}" in missing
+        and all(rel in missing for rel in sealed if rel.startswith(n + "/"))
+        and not (metadata_only and (folder / n).exists())  # its chunks may still be there
     ]
     gone = [n for n in gone if not any(n.startswith(g + "/") for g in gone)]  # outermost only
     for node in gone:

@@ -367,6 +367,18 @@ def _object_row(name: str, o: Mapping[str, Any], metric_names: list[str]) -> lis
     return [name, *funnel, *rates, fails or "-", *means, o.get("seconds"), o.get("seconds_per_admitted")]
 
 
+def _failed_rows(failed: Any) -> list[list[Any]]:
+    """Rows (object, source, stage, error, reason) of report.json's ``failed`` (entry name ->
+    :meth:`~synmandex.pipeline.run.ObjectFailure.to_dict`); a malformed record shows as ``-``."""
+    if not isinstance(failed, Mapping):
+        return []
+    rows = []
+    for name, f in failed.items():
+        f = f if isinstance(f, Mapping) else {}
+        rows.append([name, *(f.get(k) for k in ("source", "stage", "error", "reason"))])
+    return rows
+
+
 def write_report_html(
     run_dir: str | Path, renders_per_object: int = 3, size: tuple[int, int] = (200, 150), renders: bool = True
 ) -> Path:
@@ -417,6 +429,10 @@ def write_report_html(
     ]  # fmt: skip
     rows = [_object_row(name, o, metric_names) for name, o in per_object.items()]
     out.append(_table(header, rows))
+    failed = _failed_rows(rep.get("failed"))
+    if failed:
+        out.append(f"<h2>Objects that could not be run ({len(failed)}, not in the dataset)</h2>")
+        out.append(_table(["object", "source", "stage", "error", "reason"], failed, left=5))
     overall = rep.get("overall", {})
     out.append("<h2>Failures (first gate failed)</h2>")
     fails = overall.get("failures", {})

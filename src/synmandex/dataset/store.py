@@ -55,6 +55,7 @@ __all__ = [
     "STORE_NAME",
     "Dataset",
     "DatasetWriter",
+    "committed_names",
     "meta_hash",
     "open_dataset",
 ]
@@ -342,6 +343,24 @@ def object_seal_problems(path: Path, where: str) -> list[str] | None:
     return None
 
 
+def _node_folders(path: Path) -> list[str]:
+    """Relative paths (``/``-joined) of the folders under ``path`` that hold a ``zarr.json``."""
+    return sorted(p.parent.relative_to(path).as_posix() for p in path.rglob("zarr.json") if p.parent != path)
+
+
+def _node_doc_problem(path: Path, rel: str, where: str, what: str | None = None) -> str | None:
+    """Why node ``rel`` (``""``: ``path`` itself) under ``path``, called ``what`` (default
+    ``node 'rel'``, ``object group``), has no zarr v3 ``zarr.json``; ``None`` when it has."""
+    what = what or (f"node {rel!r}" if rel else "object group")
+    try:
+        doc = read_node_doc(path / rel)
+    except (OSError, ValueError) as exc:
+        return f"{where}: {what} zarr.json cannot be read ({_why(exc)})"
+    if doc.get("zarr_format") != 3 or doc.get("node_type") not in ("array", "group"):
+        return f"{where}: {what} zarr.json is not zarr v3 array or group metadata"
+    return None
+
+
 def _hidden(p: Path) -> bool:
     return p.name.startswith(".")
 
@@ -459,8 +478,9 @@ class Dataset:
             unknown = sorted(set(self._root_attr_keys) - set(ROOT_ATTRS))
             if unknown:
                 out.append(f"{where}: root has no {SEAL_ATTR!r} attribute but unknown attribute(s) {unknown}")
-            if not (self.path / OBJECTS / "zarr.json").is_file():
-                out.append(f"{where}: group {OBJECTS!r} has no zarr.json")
+            problem = _node_doc_problem(self.path, OBJECTS, where, f"group {OBJECTS!r}")
+            if problem is not None:
+                out.append(problem)
         try:
             got = meta_hash(self.meta)
         except ConfigError as exc:
@@ -469,12 +489,15 @@ class Dataset:
             out.append(f"{where}: root meta_hash {self.meta_hash!r} is not the hash of its meta ({got!r})")
         return out
 
-    def seal_problems(self, name: str, under: Sequence[str] | None = None) -> list[str] | None:
-        """What in object ``name`` no longer matches its seal (every file, or those of the
-        nodes ``under``); ``None`` when it has no seal and the root has none either (a store
-        written before seals), ``[...]`` naming the missing seal when the root has one."""
+    def seal_problems(
+        self, name: str, under: Sequence[str] | None = None, metadata_only: bool = False
+    ) -> list[str] | None:
+        """What in object ``name`` no longer matches its seal (every file, those of the nodes
+        ``under``, or with ``metadata_only`` every node's ``zarr.json``); ``None`` when it has
+        no seal and the root has none either (a store written before seals), ``[...]`` naming
+        the missing seal when the root has one."""
         path = self._group(name)
-        if under is None:
+        if under is None and not metadata_only:
             found = object_seal_problems(path, name)
         else:
             try:
@@ -483,13 +506,23 @@ class Dataset:
                 return [f"{name}: object group zarr.json cannot be read ({_why(exc)})"]
             attrs = doc.get("attributes")
             found = (
-                check_seal(path, doc, name, under=under)
+                check_seal(path, doc, name, under=under, groups=(METRICS,), metadata_only=metadata_only)
                 if isinstance(attrs, dict) and SEAL_ATTR in attrs
                 else None
             )
         if found is None and self.sealed:
             return [f"{name}: object group has no {SEAL_ATTR!r} attribute, but the store's root is sealed"]
         return found
+
+    def metadata_problems(self, name: str) -> list[str]:
+        """What is damaged in object ``name``'s metadata, every ``zarr.json`` under its group
+        (attributes, array names, shapes, dtypes, codecs; a few kB, no chunk is read): against
+        its seal, or in a store written before seals, each must parse as a zarr v3 node."""
+        found = self.seal_problems(name, metadata_only=True)
+        if found is not None:
+            return found
+        path = self._group(name)
+        return [p for rel in ("", *_node_folders(path)) if (p := _node_doc_problem(path, rel, name))]
 
     def _verify(self, name: str, under: Sequence[str] | None = None) -> None:
         problems = self.seal_problems(name, under)
@@ -573,6 +606,16 @@ class Dataset:
         """Entries in name order (each verified against its seal)."""
         for name in self.objects:
             yield self.entry(name)
+
+
+def committed_names(run_dir: str | Path) -> set[str]:
+    """Names of the objects committed to ``RUN_DIR/dataset.zarr`` (their group folders; a
+    half-written one is hidden and never among them), read without opening the store or
+    checking it; empty when there is none."""
+    folder = Path(run_dir) / STORE_NAME / OBJECTS
+    if not folder.is_dir():
+        return set()
+    return {p.name for p in folder.iterdir() if p.is_dir() and not _hidden(p)}
 
 
 def open_dataset(run_dir: str | Path) -> Dataset:
@@ -725,8 +768,7 @@ class DatasetWriter:
 
     def finished(self) -> set[str]:
         """Names of the committed objects (a half-written one is never among them)."""
-        folder = self.path / OBJECTS
-        return {p.name for p in folder.iterdir() if p.is_dir() and not _hidden(p)}
+        return committed_names(self.run_dir)
 
     def write_object(self, entry: ObjectEntry, replace: bool = False) -> Path:
         """Validate ``entry`` (:func:`check_entry`) and commit it as ``objects/<name>``.

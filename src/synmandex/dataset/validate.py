@@ -411,7 +411,22 @@ def dataset_info(ds: Dataset) -> dict[str, Any]:
     """Per object ``n``, ``admitted``, ``funnel``, ``failures`` (from the commit summaries) and
     ``admission`` (:meth:`~synmandex.dataset.rates.FunnelRates.to_dict`, from the labels and
     ``g1``), the total ``funnel`` and ``admission``, the ``cost`` (from the entries'
-    provenance; no run or CPU seconds: report.json has the job's) and the run's meta."""
+    provenance; no run or CPU seconds: report.json has the job's) and the run's meta.
+
+    Checked first, without reading a chunk: the root (:meth:`Dataset.root_problems`) and every
+    object's metadata (:meth:`Dataset.metadata_problems`); the chunks it reads
+    (``first_failed``, ``metrics/g1``) against their seals as they are read.
+
+    Raises:
+        DatasetCorruptError: damaged root or object metadata (a garbled or edited
+            ``zarr.json``, a deleted group), or a damaged chunk of the arrays it reads.
+        DatasetError: an object that cannot be read.
+    """
+    problems = ds.root_problems()
+    for name in ds.objects:
+        problems += ds.metadata_problems(name)
+    if problems:
+        raise corrupt_error(f"{ds.path}: the dataset is damaged", problems)
     per_object: dict[str, dict[str, Any]] = {}
     rates: list[FunnelRates] = []
     provenances: list[dict[str, Any]] = []

@@ -211,8 +211,9 @@ def generate(
         objects: object sources (see :func:`resolve_objects`).
         config: the run's settings.
         out: the run folder (created).
-        resume: skip objects already committed; without it, a folder that already holds
-            entries is refused.
+        resume: skip objects already committed (their sources are not checked: a mesh file
+            moved after its object was committed does not stop the run); without it, a folder
+            that already holds entries is refused.
         workers: processes (default: one per usable core). With several objects the objects
             run in parallel, one process each; with one object its simulation stages use them.
         ray_address: run objects as Ray tasks on this cluster (``"local"``: a local instance).
@@ -230,12 +231,16 @@ def generate(
     """
     from synmandex.dataset import DatasetWriter
     from synmandex.dataset.report import REPORT_HTML, REPORT_JSON, check_report_target
+    from synmandex.dataset.store import committed_names
     from synmandex.sim.evaluate import default_workers
 
     t0, cpu0 = time.perf_counter(), process_tree_cpu_seconds()
     sources = resolve_objects(objects)
-    check_sources(sources, config)
     run_dir = Path(out)
+    # resume: committed objects are not recomputed, so their sources need not exist any more
+    # (the writer checks the committed objects themselves against their seals)
+    committed = committed_names(run_dir) if resume else set()
+    check_sources([s for s in sources if entry_name(s) not in committed], config)
     for report_name in (REPORT_JSON, REPORT_HTML) if html else (REPORT_JSON,):
         check_report_target(run_dir / report_name)  # before any work: refuse a folder with foreign reports
     names = [entry_name(s) for s in sources]
