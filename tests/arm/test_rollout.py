@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import re
 from pathlib import Path
 
 import numpy as np
@@ -100,6 +101,11 @@ def test_unreachable_and_obstructed_grasps_are_labelled(box: PreparedObject) -> 
     assert plan.label[0] is None
     assert plan.label[1] == "wrist_unreachable"
     assert plan.label[2] == "approach_collision"
+    # the reason names the keyframe, the arm and the threshold (issue 22, item 9)
+    assert plan.unreachable[0] == plan.unreachable[2] == ""
+    assert re.fullmatch(
+        r"grasp of ur5e_right: wrist position off by \d+\.\d mm \(max 5\).*", plan.unreachable[1]
+    ), plan.unreachable[1]
     # the default approaches try again from above: the same grasp is then approached downwards
     # (the blocked one last, past the 16 palm capsules: rows index the per-candidate buffers only)
     tasks_up = [Ts[0], T_far, *[Ts[0]] * 16, T_up]

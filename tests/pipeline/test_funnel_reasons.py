@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
+import numpy as np
+import torch
+
+from synmandex.arm.config import IKConfig
+from synmandex.arm.ik import ArmIKResult
 from synmandex.arm.simulate import RolloutResult
 from synmandex.pipeline.funnel import _why
 from synmandex.sim.config import SimConfig
@@ -16,14 +21,36 @@ def _slip(lift_m: float, final_m: float, held: bool) -> RolloutResult:
 
 
 def test_lift_reason_says_which_part_failed() -> None:
-    assert _why(_slip(0.05, 0.04, True), 0.0, 0.0, 0.08) == "rose only 5.0 cm at most (need more than 8 cm)"
+    assert _why(_slip(0.05, 0.04, True), "", 0.08) == "rose only 5.0 cm at most (need more than 8 cm)"
     assert (
-        _why(_slip(0.138, 0.03, False), 0.0, 0.0, 0.08)
+        _why(_slip(0.138, 0.03, False), "", 0.08)
         == "rose 13.8 cm, then slipped to 3.0 cm by the end of the hold (need more than 8 cm)"
     )
     assert (
-        _why(_slip(0.138, 0.12, False), 0.0, 0.0, 0.08)
+        _why(_slip(0.138, 0.12, False), "", 0.08)
         == "rose 13.8 cm, but no hand held the object at the end of the hold"
+    )
+
+
+def _ik(pos_m: float, rot_deg: float, slack: float, kpt_m: float) -> ArmIKResult:
+    one = lambda x: torch.tensor([x], dtype=torch.float64)  # noqa: E731
+    z = torch.zeros(1, 6)
+    return ArmIKResult(z, z, one(pos_m), one(rot_deg), one(kpt_m), one(0.0), one(0.0), one(slack),
+                       torch.tensor([False]), torch.tensor([True]))  # fmt: skip
+
+
+def test_wrist_unreachable_says_which_threshold() -> None:
+    """It used to read "wrist error 3.0 mm / 1.0 deg, or keypoints or limits" without saying
+    which of them failed."""
+    cfg = IKConfig()
+    assert _ik(0.012, 1.0, 0.0, 0.0).rejection(0, cfg) == "wrist position off by 12.0 mm (max 5)"
+    assert _ik(0.001, 7.5, 0.0, 0.0).rejection(0, cfg) == "wrist rotation off by 7.5 deg (max 2)"
+    assert _ik(0.001, 1.0, 0.02, 0.0).rejection(0, cfg) == "a joint 0.02 rad beyond its limit (max 1e-06)"
+    assert _ik(0.001, 1.0, 0.0, 0.015).rejection(0, cfg) == "keypoints off by 15.0 mm on average (max 10)"
+    assert _ik(0.001, 1.0, 0.0, 0.0).rejection(0, cfg) == ""
+    r = RolloutResult("wrist_unreachable", math.nan, math.nan, False, *[np.zeros(0)] * 4, {})
+    assert _why(r, "lift of ur5e_right: wrist position off by 12.0 mm (max 5)", 0.1) == (
+        "IK rejected: lift of ur5e_right: wrist position off by 12.0 mm (max 5)"
     )
 
 

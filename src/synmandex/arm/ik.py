@@ -109,6 +109,25 @@ class ArmIKResult:
     reachable: torch.Tensor  # bool: wrist, keypoint and limit thresholds met
     collision_free: torch.Tensor  # bool: table and object clearances above -max_penetration_m
 
+    def rejection(self, b: int, cfg: IKConfig) -> str:
+        """Which of ``cfg``'s reachability thresholds candidate ``b`` misses, in words, with
+        the residual and the threshold; ``""`` when it misses none. The keypoint error is named
+        only when the wrist and the limits are within theirs (only keypoint IK checks it)."""
+        pos_mm = 1000.0 * float(self.wrist_pos_err_m[b])
+        rot = float(self.wrist_rot_err_deg[b])
+        slack = float(self.limit_slack[b])
+        kpt_mm = 1000.0 * float(self.keypoint_err_m[b])
+        out = []
+        if pos_mm > 1000.0 * cfg.max_wrist_pos_m:
+            out.append(f"wrist position off by {pos_mm:.1f} mm (max {1000.0 * cfg.max_wrist_pos_m:g})")
+        if rot > cfg.max_wrist_rot_deg:
+            out.append(f"wrist rotation off by {rot:.1f} deg (max {cfg.max_wrist_rot_deg:g})")
+        if slack > cfg.max_limit_slack:
+            out.append(f"a joint {slack:.3g} rad beyond its limit (max {cfg.max_limit_slack:g})")
+        if not out and kpt_mm > 1000.0 * cfg.max_keypoint_m:
+            out.append(f"keypoints off by {kpt_mm:.1f} mm on average (max {1000.0 * cfg.max_keypoint_m:g})")
+        return ", ".join(out)
+
 
 @dataclasses.dataclass(frozen=True)
 class IKResult:

@@ -28,7 +28,7 @@ import io
 import json
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Future
 from pathlib import Path
 from typing import Any, Protocol
@@ -37,7 +37,7 @@ import numpy as np
 import torch
 
 from synmandex._io import atomic_write_bytes
-from synmandex.arm.config import ArmConfig, LayoutConfig
+from synmandex.arm.config import ArmConfig, IKConfig, LayoutConfig
 from synmandex.arm.ik import (
     ArmIKResult,
     ArmTargets,
@@ -103,6 +103,9 @@ class RolloutPlan:
     label: tuple[str | None, ...]  # kinematic failure label, None when it goes to simulation
     ik_grasp: IKResult
     seconds: float
+    #: per candidate, why a ``wrist_unreachable`` one is (which keyframe, arm and threshold:
+    #: :func:`unreachable_reasons`); ``""`` for the others
+    unreachable: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
@@ -196,9 +199,12 @@ def plan_rollouts(
         c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths_l, strict=True))
         lift_ok &= (_pair_clearance(c0, c1, same, same, cfg.ik.kernels) >= tol).all(1)
     labels: list[str | None] = []
+    keyframes = {"grasp": ik_g, "lift": ik_l, "pre-grasp": ik_p}
+    why = [""] * B
     for b in range(B):
         if not (all(bool(r.reachable[b]) for ik in (ik_g, ik_l) for r in ik.arms) and bool(pre_reach[b])):
             labels.append("wrist_unreachable")
+            why[b] = unreachable_reasons(arms, keyframes, b, cfg.ik)
         elif not (bool(pre_free[b]) and bool(approach_ok[b])):
             labels.append("approach_collision")
         elif not (bool(ik_g.valid[b]) and bool(lift_ok[b])):
@@ -220,7 +226,22 @@ def plan_rollouts(
         tuple(labels),
         ik_g,
         time.perf_counter() - t0,
+        tuple(why),
     )
+
+
+def unreachable_reasons(
+    arms: Sequence[ArmHand], keyframes: Mapping[str, IKResult], b: int, cfg: IKConfig
+) -> str:
+    """Why candidate ``b`` is ``wrist_unreachable``: per keyframe (``{"grasp": ik, ...}``)
+    and arm that misses a threshold, ``"<keyframe> of <arm>: <ArmIKResult.rejection>"``,
+    joined by ``"; "``."""
+    out = []
+    for key, ik in keyframes.items():
+        for arm, r in zip(arms, ik.arms, strict=True):
+            if not bool(r.reachable[b]):
+                out.append(f"{key} of {arm.name}: {r.rejection(b, cfg) or 'unreachable'}")
+    return "; ".join(out) or "unreachable"
 
 
 def _choose_approaches(
@@ -398,6 +419,7 @@ def concat_plans(plans: Sequence[RolloutPlan]) -> RolloutPlan:
         tuple(lab for p in plans for lab in p.label),
         ik,
         sum(p.seconds for p in plans),
+        tuple(w for p in plans for w in (p.unreachable or ("",) * p.n)),
     )
 
 

@@ -559,7 +559,8 @@ def _arm(
             out.append((int(i), _reorder(r, order)))
             lift[i], rise[i] = r.lift_m, r.final_rise_m
         if not r.success:
-            c.fail(int(i), r.label, _why(r, pos[k], rot[k], acfg.rollout.lift_threshold_m))
+            unreachable = plan.unreachable[k] if plan.unreachable else ""
+            c.fail(int(i), r.label, _why(r, unreachable, acfg.rollout.lift_threshold_m))
     return out, t1 - t0, t2 - t1
 
 
@@ -578,9 +579,11 @@ def _reorder(r: RolloutResult, order: list[int]) -> RolloutResult:
     return dataclasses.replace(r, q_arm=r.q_arm[:, inv], q_hand=r.q_hand[:, inv])
 
 
-def _why(r: RolloutResult, pos_m: float, rot_deg: float, threshold_m: float) -> str:
+def _why(r: RolloutResult, unreachable: str, threshold_m: float) -> str:
+    """The stored reason of a failed rollout; ``unreachable``: the plan's words for a
+    ``wrist_unreachable`` one (:func:`~synmandex.arm.rollout.unreachable_reasons`)."""
     if r.label == "wrist_unreachable":
-        return f"IK rejected: wrist error {pos_m * 1000:.1f} mm / {rot_deg:.1f} deg, or keypoints or limits"
+        return f"IK rejected: {unreachable or 'unreachable'}"
     if r.label == "approach_collision":
         return "the pre-grasp or the approach path hits the table or the object"
     if r.label == "arm_collision":
