@@ -263,3 +263,27 @@ def test_a_large_mesh_is_decimated_or_refused() -> None:
         validate_mesh(sphere.vertices, sphere.faces, LoadConfig(max_faces=5000, decimate=False))
     with pytest.raises(MeshError, match=r"more than max_input_faces=10000.*--max-input-faces"):
         validate_mesh(sphere.vertices, sphere.faces, LoadConfig(max_faces=5000, max_input_faces=10000))
+
+
+def test_fuzzed_obj_files_load_or_raise_a_mesh_error(tmp_path: Path) -> None:
+    """Issue 22: seeded mutations of a box's OBJ text (cut, duplicated or garbled lines,
+    hostile numbers); each loads to a watertight finite mesh or raises MeshError."""
+    import random
+
+    from fuzzing import mutate  # tests/fuzzing.py
+
+    base = trimesh.creation.box((0.08, 0.05, 0.03)).export(file_type="obj")
+    assert isinstance(base, str)
+    rng = random.Random(22)
+    loaded = 0
+    for k in range(30):
+        path = tmp_path / f"{k}.obj"
+        path.write_text(mutate(base, rng), encoding="utf-8", errors="surrogatepass")
+        try:
+            m = load_mesh(path, LoadConfig(remesh_cells=24)).mesh
+        except MeshError:
+            continue
+        assert m.is_watertight, k
+        assert np.isfinite(m.vertices).all(), k
+        loaded += 1
+    assert 0 < loaded < 30

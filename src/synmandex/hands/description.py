@@ -447,6 +447,7 @@ def parse_mjcf(
     for b in range(rid + 1, m.nbody):  # MuJoCo orders bodies parents first
         if int(m.body_parentid[b]) in keep:
             keep.add(b)
+    _check_mjcf_finite(m, names, sorted(keep), p)
     links: dict[str, LinkSpec] = {}
     joints: list[JointSpec] = []
     link_of_body: dict[int, str] = {}
@@ -509,6 +510,28 @@ def parse_mjcf(
         links[bname] = LinkSpec(bname, inertial)
         link_of_body[b] = bname
     return _topological(p.stem, links, joints, str(p))
+
+
+def _check_mjcf_finite(m: Any, names: list[str], bodies: list[int], path: Path) -> None:
+    """Raise :class:`DescriptionError` naming the first body or joint of ``bodies`` whose
+    frame, axis, limits or inertia MuJoCo compiled to a non-finite number (it accepts
+    ``pos="nan"``)."""
+    for b in bodies:
+        fields = {"pos": m.body_pos[b], "quat": m.body_quat[b], "mass": m.body_mass[b],
+                  "inertia": m.body_inertia[b], "ipos": m.body_ipos[b]}  # fmt: skip
+        for key, v in fields.items():
+            if not np.isfinite(v).all():
+                raise DescriptionError(
+                    f"{path}: body {names[b]!r} has a non-finite {key} {np.asarray(v).tolist()}"
+                )
+    for j in range(m.njnt):
+        if int(m.jnt_bodyid[j]) not in bodies:
+            continue
+        for key, v in {"pos": m.jnt_pos[j], "axis": m.jnt_axis[j], "range": m.jnt_range[j]}.items():
+            if not np.isfinite(v).all():
+                raise DescriptionError(
+                    f"{path}: joint {m.joint(j).name!r} has a non-finite {key} {np.asarray(v).tolist()}"
+                )
 
 
 def compile_mjcf(path: str | Path, root_body: str, root_dir: Path | None = None) -> tuple[Any, list[str]]:
