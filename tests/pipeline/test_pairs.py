@@ -3,6 +3,8 @@ greedy pairing, the composed grasp set and the funnel hook with ``proposals.pair
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -163,6 +165,41 @@ def test_composed_pairs_are_above_the_table_apart_and_seeded(box_scene: tuple[ob
     assert len({k.tobytes() for k in kp[:, 1]}) == 3
     rows = scene.human_seed_rows(g, ("right", "left"))
     np.testing.assert_array_equal(rows, [[0, 1], [2, 3], [4, 5]])
+
+
+def test_concat_rows_undoes_a_split(box_scene: tuple[object, np.ndarray]) -> None:
+    g = _composed(box_scene, 5).grasps  # 6 rows in 3 pairs
+    parts = [scene.take_rows(g, np.arange(0, 2)), scene.take_rows(g, np.arange(2, 6))]
+    back = scene.concat_rows(parts)
+    np.testing.assert_array_equal(back.keypoints_pre, g.keypoints_pre)
+    assert back.pair.tolist() == g.pair.tolist()  # partners kept within each part, shifted
+    assert back.side == g.side
+    lone = scene.concat_rows([scene.take_rows(g, np.array([0])), scene.take_rows(g, np.array([3]))])
+    assert lone.pair.tolist() == [-1, -1]  # partners not kept stay -1
+
+
+def test_composed_proposals_draw_again_while_too_few_pairs_clear_the_table(
+    box_scene: tuple[object, np.ndarray],
+) -> None:
+    """A margin that few of one draw's hands clear: more draws find more clear pairs, and a
+    run whose first draw suffices is unchanged by ``max_draws``."""
+    from synmandex.pipeline.funnel import _hands, _prior
+
+    obj, T_wo = box_scene
+
+    def run(margin: float, draws: int) -> pairs.ComposedProposals:
+        pc = dataclasses.replace(CFG.proposals, table_margin_m=margin, max_draws=draws)
+        return pairs.composed_proposals(
+            _prior(None), obj, 3, pc, _hands(CFG.hand_names), torch.Generator().manual_seed(5),  # type: ignore[arg-type]
+            T_wo, LAYOUT, CFG.placement_yaws,
+        )  # fmt: skip
+
+    hard = 0.07  # 7 cm above the table for every keypoint
+    one, four = run(hard, 1), run(hard, 4)
+    assert sum(w == "" for w in four.why) > sum(w == "" for w in one.why)
+    np.testing.assert_array_equal(
+        run(0.015, 4).grasps.keypoints_pre, _composed(box_scene, 5).grasps.keypoints_pre
+    )
 
 
 @pytest.mark.slow  # 16 s on the loaded 2-core machine (GeoRT maps, retargeting)

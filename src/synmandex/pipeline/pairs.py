@@ -260,7 +260,9 @@ def composed_proposals(
     """``n`` pairs composed from ``cfg.oversample x n`` right and as many mirrored left hands.
 
     The steps of the module docstring; every draw (right samples, left samples, the tie key)
-    comes from ``generator`` in that order. ``hands`` are the run's robot hands (one right,
+    comes from ``generator`` in that order. Where fewer than ``n`` right and ``n`` left
+    samples take part in a pair that is not rejected, both are drawn again and scored
+    together (at most ``cfg.max_draws`` draws). ``hands`` are the run's robot hands (one right,
     one left) whose open keypoint frames place the robot wrists
     (:func:`~synmandex.pipeline.scene.robot_wrist_from_keypoints`); ``use_mounts`` rejects
     pairs whose arms' wrist links overlap (``GenerateConfig.arm_mounts``).
@@ -270,17 +272,8 @@ def composed_proposals(
 
     K = n * cfg.oversample
     project = ProjectConfig(steps=cfg.project_steps)
-    t0 = time.perf_counter()
     steps = cfg.ddim_steps
-    right = sample_pregrasps(model, obj, K, generator, num_steps=steps, project=project).grasps
-    right = scene.take_rows(right, np.array([i for i, s in enumerate(right.side) if s == "right"], np.int64))
-    left = sample_left_by_mirroring(model, obj, K, generator, num_steps=steps, project=project).grasps
-    t1 = time.perf_counter()
     by_side = {h.side: h for h in hands}
-    kp_r = right.keypoints_pre.astype(np.float64)  # (A, N, 3)
-    kp_l = left.keypoints_pre.astype(np.float64)  # (C, N, 3)
-    T_r = scene.robot_wrist_from_keypoints(kp_r, by_side["right"])  # (A, 4, 4)
-    T_l = scene.robot_wrist_from_keypoints(kp_l, by_side["left"])  # (C, 4, 4)
     arms = build_arms(layout)
     centre = np.asarray(obj.mass.com_object, dtype=np.float64)
     sides = [a.hand.side for a in arms]
@@ -289,20 +282,35 @@ def composed_proposals(
     mounts = (
         (arm_by_side["right"].mount_capsules(), arm_by_side["left"].mount_capsules()) if use_mounts else None
     )
-    s = pair_scores(
-        kp_r,
-        kp_l,
-        T_r,
-        T_l,
-        T_world_object,
-        layout.table_height,
-        arms,
-        sides,
-        n_yaws,
-        margin,
-        centre,
-        mounts=mounts,
-    )
+    rights: list[HumanGraspSet] = []
+    lefts: list[HumanGraspSet] = []
+    t_prior = t_scene = 0.0
+    for draw in range(cfg.max_draws):
+        t0 = time.perf_counter()
+        r = sample_pregrasps(model, obj, K, generator, num_steps=steps, project=project).grasps
+        rights.append(
+            scene.take_rows(r, np.array([i for i, s in enumerate(r.side) if s == "right"], np.int64))
+        )
+        lefts.append(
+            sample_left_by_mirroring(model, obj, K, generator, num_steps=steps, project=project).grasps
+        )
+        t1 = time.perf_counter()
+        t_prior += t1 - t0
+        right, left = scene.concat_rows(rights), scene.concat_rows(lefts)
+        kp_r = right.keypoints_pre.astype(np.float64)  # (A, N, 3)
+        kp_l = left.keypoints_pre.astype(np.float64)  # (C, N, 3)
+        T_r = scene.robot_wrist_from_keypoints(kp_r, by_side["right"])  # (A, 4, 4)
+        T_l = scene.robot_wrist_from_keypoints(kp_l, by_side["left"])  # (C, 4, 4)
+        s = pair_scores(
+            kp_r, kp_l, T_r, T_l, T_world_object, layout.table_height, arms, sides, n_yaws, margin, centre,
+            mounts=mounts,
+        )  # fmt: skip
+        t_scene += time.perf_counter() - t1
+        clear = ~s.rejected  # (A, C)
+        # enough clear pairs of distinct samples (an upper bound on the greedy pairing), or
+        # draw again: most prior grasps of a low object reach under the table
+        if min(int(clear.any(1).sum()), int(clear.any(0).sum())) >= n or draw == cfg.max_draws - 1:
+            break
     chosen = choose_pairs(s.score, n, generator)  # (k, 2)
     i, j = chosen[:, 0], chosen[:, 1]
     why = []
@@ -316,5 +324,5 @@ def composed_proposals(
             why.append(f"pair: the arms' wrist links overlap by {-m_gap * 1000:.0f} mm")
         else:
             why.append("")
-    seconds = {"prior": t1 - t0, "scene": time.perf_counter() - t1}
+    seconds = {"prior": t_prior, "scene": t_scene}
     return ComposedProposals(compose_grasp_set(right, left, chosen), s.score[i, j], why, seconds)

@@ -226,6 +226,29 @@ def human_seed_rows(grasps: HumanGraspSet, sides: Sequence[str]) -> np.ndarray:
     return np.array(out, dtype=np.int64).reshape(-1, 2)
 
 
+def concat_rows(sets: Sequence[HumanGraspSet]) -> HumanGraspSet:
+    """The rows of ``sets`` one after the other (pair indices shifted; -1 stays -1)."""
+    if len(sets) == 1:
+        return sets[0]
+    first, offsets = sets[0], np.cumsum([0] + [len(g) for g in sets[:-1]])
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(first):
+        vals = [getattr(g, f.name) for g in sets]
+        if f.name == "pair":
+            fields[f.name] = np.concatenate(
+                [np.where(v >= 0, v + o, -1) for v, o in zip(vals, offsets, strict=True)]
+            )
+        elif isinstance(vals[0], np.ndarray) and vals[0].shape[:1] == (len(first),):
+            fields[f.name] = np.concatenate(vals)
+        elif (
+            isinstance(vals[0], tuple)
+            and len(vals[0]) == len(first)
+            and f.name not in ("dof_names", "shape_names")
+        ):
+            fields[f.name] = tuple(x for v in vals for x in v)
+    return dataclasses.replace(first, **fields)
+
+
 def take_rows(grasps: HumanGraspSet, rows: np.ndarray) -> HumanGraspSet:
     """The grasp set of ``rows (k,)`` (ascending, unique) of ``grasps``; pairs renumbered.
 
