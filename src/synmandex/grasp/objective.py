@@ -172,9 +172,17 @@ def capsule_axis_points(hand: HandModel, fk: HandFK, samples: int) -> tuple[torc
     object into hand) at the cost of a few SDF queries per capsule.
     """
     caps = hand.capsules(fk)
-    t = torch.linspace(0.0, 1.0, samples, dtype=caps.a.dtype, device=caps.a.device)  # (S,)
-    pts = caps.a[:, :, None] + t[:, None] * (caps.b - caps.a)[:, :, None]  # (B, C, S, 3)
-    r = caps.radius[:, None].expand(-1, samples).reshape(-1)  # (C*S,)
+    return axis_points(caps.a, caps.b, caps.radius, samples)
+
+
+def axis_points(
+    a: torch.Tensor, b: torch.Tensor, radius: torch.Tensor, samples: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``samples`` points along each capsule axis ``a``-``b`` (B, C, 3) and the radius at each:
+    (B, C*S, 3), (C*S,)."""
+    t = torch.linspace(0.0, 1.0, samples, dtype=a.dtype, device=a.device)  # (S,)
+    pts = a[:, :, None] + t[:, None] * (b - a)[:, :, None]  # (B, C, S, 3)
+    r = radius[:, None].expand(-1, samples).reshape(-1)  # (C*S,)
     return pts.reshape(pts.shape[0], -1, 3), r
 
 
@@ -299,10 +307,8 @@ def evaluate_energy_and_wrenches(
         mount = problem.mounts[h] if problem.mounts else None
         if mount is not None:
             ma, mb, mr = mount.posed(hs.T_object_wrist)  # (B, M, 3) x 2, (M,)
-            t = torch.linspace(0.0, 1.0, w.capsule_samples, dtype=ma.dtype, device=ma.device)
-            m_pts = (ma[:, :, None] + t[:, None] * (mb - ma)[:, :, None]).flatten(1, 2)  # (B, M*S, 3)
+            m_pts, m_r = axis_points(ma, mb, mr, w.capsule_samples)  # (B, M*S, 3), (M*S,)
             m_sdf = sdf_first_order(problem.sdf, m_pts).sdf
-            m_r = mr.repeat_interleave(w.capsule_samples)  # (M*S,)
             pen = pen + penetration_energy(m_sdf - m_r - w.collision_margin_m)
             if problem.table is not None:
                 m_caps = Capsules(ma, mb, mr, torch.zeros_like(mr, dtype=torch.long))
