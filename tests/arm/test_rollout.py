@@ -218,3 +218,41 @@ def test_rollout_worker_side_imports_no_torch() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_approach_paths_that_bring_the_hands_together_are_caught(box: PreparedObject) -> None:
+    """The two-arm approach check carries both hands, with their approach joints, along the arm
+    paths: a path that starts with the left hand inside the right one fails; resting there (the
+    overlap where a path ends is the grasp gate's business) and the planned approach of the
+    hand-made box grasp pass."""
+    from synmandex.arm.rollout import _hands_apart
+
+    cfg, arms, T_wo, Ts, qs = _box_task(box, "bimanual")
+    plan = plan_rollouts(arms, [T[None] for T in Ts], [q[None] for q in qs], T_wo, box.sdf, cfg,
+                         torch.Generator().manual_seed(0))  # fmt: skip
+    assert plan.label == (None,)
+    q_g = [torch.as_tensor(plan.q_arm_grasp[h][0]) for h in range(2)]
+    q_hand = [torch.as_tensor(qs[h])[None] for h in range(2)]
+    # the left wrist 2 cm from the right one, same orientation: the hands interpenetrate
+    W = arms[0].wrist_pose(q_g[0][None])[0].clone()
+    W[:3, 3] += torch.tensor([0.0, 0.0, 0.02], dtype=W.dtype)
+    sol = arms[1].analytic_ik(W[None])
+    branch = int(torch.nonzero(sol.valid[0])[0, 0])
+    q_in = sol.q[0, branch]
+    f0 = arms[0].forward_kinematics(q_g[0][None], q_hand[0]).hand
+    f1 = arms[1].forward_kinematics(q_in[None], q_hand[1]).hand
+    assert f0 is not None
+    assert f1 is not None
+    assert float(arms[0].hand.hand_hand_distance(f0, arms[1].hand, f1).min()) < -0.01
+
+    def path(a: torch.Tensor, b: torch.Tensor, n: int = 8) -> torch.Tensor:
+        s = torch.linspace(0.0, 1.0, n, dtype=a.dtype)[:, None]
+        return (a[None] + s * (b - a)[None])[None]  # (1, n, 6)
+
+    still = path(q_g[0], q_g[0])
+    tol = -cfg.ik.max_penetration_m
+    assert not bool(_hands_apart(arms, [still, path(q_in, q_g[1])], q_hand, tol)[0])
+    assert bool(_hands_apart(arms, [still, path(q_in, q_in)], q_hand, tol)[0])
+    pre = [torch.as_tensor(plan.q_arm_pre[h][0]) for h in range(2)]
+    q_open = [torch.as_tensor(plan.q_hand_open[h]) for h in range(2)]
+    assert bool(_hands_apart(arms, [path(pre[h], q_g[h]) for h in range(2)], q_open, tol)[0])

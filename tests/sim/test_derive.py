@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from synmandex.errors import ConfigError, ShapeError
-from synmandex.hands import HandModel
+from synmandex.hands import HandModel, get_hand
 from synmandex.sim.config import DeriveConfig
-from synmandex.sim.derive import contact_jacobians, derive_contact_grasps, torque_squeeze
+from synmandex.sim.derive import clear_pregrasps, contact_jacobians, derive_contact_grasps, torque_squeeze
 from synmandex.sim.record import derive_hand_grasp
 
 CONTACT = DeriveConfig(method="contact")
@@ -144,3 +144,87 @@ def test_torque_squeeze_scales_the_peak_and_clamps(hand: HandModel) -> None:
         DeriveConfig(squeeze_rule="hard")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="balanced_peak_rad"):
         DeriveConfig(balanced_peak_rad=0.0)
+
+
+def _self_min(hand: HandModel, q: np.ndarray) -> np.ndarray:
+    """(B,) the smallest self-collision pair distance of joints ``q (B, J)``."""
+    fk = hand.forward_kinematics(torch.as_tensor(q), None, limits="ignore")
+    return hand.self_collision_distance(fk).min(dim=1).values.numpy()
+
+
+def _curled(hand: HandModel) -> np.ndarray:
+    """(J,) the open hand with the four fingers curled (their flexion joints at 1.6 rad)."""
+    q = hand.q_open.numpy().copy()
+    for j, name in enumerate(hand.joint_names):
+        if "thumb" not in name and name.endswith(("joint1", "joint2")):
+            q[j] = 1.6
+    return q
+
+
+def test_clear_pregrasps_pulls_a_finger_back_from_its_neighbour(hand: HandModel) -> None:
+    """A pre-grasp that swings the index finger into the middle finger (abduction at its limit:
+    the capsules overlap 15 mm) is pulled back towards the grasp to the largest tried fraction
+    whose overlap is no worse than the grasp's plus the tolerance; a clean pre-grasp is kept."""
+    J = hand.num_joints
+    q_grasp = np.stack([hand.q_open.numpy()] * 2)
+    q_pre = q_grasp.copy()
+    q_pre[0, hand.joint_names.index("right_hand_index_bend_joint")] = float(hand.upper[3])
+    q_pre[1, hand.joint_names.index("right_hand_index_joint1")] = 0.5  # flexion: no overlap
+    assert _self_min(hand, q_pre)[0] < -0.01
+    assert _self_min(hand, q_grasp).min() > 0
+    T = np.tile(np.eye(4), (2, 1, 1))
+    tol = 0.001
+    (q,), keep = clear_pregrasps((hand,), (T,), (q_grasp,), (q_pre,), tol, steps=8)
+    assert q.shape == (2, J)
+    assert keep[1] == 1.0
+    np.testing.assert_allclose(q[1], q_pre[1])
+    assert 0.0 < keep[0] < 1.0
+    np.testing.assert_allclose(q[0], q_grasp[0] + keep[0] * (q_pre[0] - q_grasp[0]))
+    assert _self_min(hand, q[:1])[0] >= -tol
+    bigger = q_grasp[:1] + (keep[0] + 1 / 8) * (q_pre[:1] - q_grasp[:1])
+    assert _self_min(hand, bigger)[0] < -tol  # the next fraction up overlaps: keep is the largest
+
+
+def test_clear_pregrasps_keeps_two_hands_apart() -> None:
+    """Two hands fingertip to fingertip: curled at the grasp they are 15 cm apart, opened at
+    the pre-grasp their fingers overlap 12 mm; the pre-grasp of both is pulled back together
+    until they clear; a grasp that already overlaps may keep that overlap."""
+    right, left = get_hand("xhand_right"), get_hand("xhand_left")
+    T_r = np.eye(4)[None]
+    T_l = np.eye(4)[None].copy()
+    T_l[0, :3, :3] = np.diag([1.0, -1.0, -1.0])  # fingers up, towards the right hand's
+    T_l[0, 2, 3] = -0.40
+
+    def apart(q_r: np.ndarray, q_l: np.ndarray) -> float:
+        f_r = right.forward_kinematics(torch.as_tensor(q_r), torch.as_tensor(T_r), limits="ignore")
+        f_l = left.forward_kinematics(torch.as_tensor(q_l), torch.as_tensor(T_l), limits="ignore")
+        return float(right.hand_hand_distance(f_r, left, f_l).min())
+
+    g_r, g_l = _curled(right)[None], _curled(left)[None]
+    p_r, p_l = right.q_open.numpy()[None], left.q_open.numpy()[None]
+    assert apart(g_r, g_l) > 0.1
+    assert apart(p_r, p_l) < -0.01
+    (q_r, q_l), keep = clear_pregrasps((right, left), (T_r, T_l), (g_r, g_l), (p_r, p_l), 0.001)
+    assert 0.0 < keep[0] < 1.0
+    assert apart(q_r, q_l) >= -0.001
+    np.testing.assert_allclose(q_l, g_l + keep[0] * (p_l - g_l))  # one fraction for both hands
+    # the same overlap at the grasp itself is allowed: nothing to pull back
+    (q_r2, _), keep2 = clear_pregrasps((right, left), (T_r, T_l), (p_r, p_l), (p_r, p_l), 0.001)
+    assert keep2[0] == 1.0
+    np.testing.assert_allclose(q_r2, p_r)
+
+
+def test_clear_pregrasps_bad_input(hand: HandModel) -> None:
+    q = hand.q_open.numpy()[None]
+    T = np.eye(4)[None]
+    with pytest.raises(ShapeError, match="one or two hands"):
+        clear_pregrasps((hand,) * 3, (T,) * 3, (q,) * 3, (q,) * 3, 0.001)
+    with pytest.raises(ShapeError, match="q_grasp and q_pregrasp"):
+        clear_pregrasps((hand,), (T,), (q,), (q[:, :4],), 0.001)
+    with pytest.raises(ShapeError, match="steps"):
+        clear_pregrasps((hand,), (T,), (q,), (q,), 0.001, steps=0)
+    with pytest.raises(ConfigError, match="pregrasp_overlap_tol_m"):
+        DeriveConfig(pregrasp_overlap_tol_m=-0.001)
+    (out,), keep = clear_pregrasps((hand,), (T[:0],), (q[:0],), (q[:0],), 0.001)
+    assert out.shape == (0, hand.num_joints)
+    assert keep.shape == (0,)

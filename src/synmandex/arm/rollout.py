@@ -9,8 +9,9 @@ joint-space paths pre-grasp -> grasp -> lift are checked at ``path_checks`` poin
 the table, the object and the other arm. Kinematic failures are labelled here:
 
 - ``wrist_unreachable``: a keyframe's IK is rejected (wrist, keypoint or limit thresholds);
-- ``approach_collision``: the pre-grasp or the approach path hits the table or the object, or
-  the arms meet;
+- ``approach_collision``: the pre-grasp or the approach path hits the table or the object,
+  the arms meet, or (two arms) the hands, with their approach joints, overlap on the way more
+  than at its end;
 - ``arm_collision``: the grasp or the lift path does.
 
 :func:`execute_rollout` runs the rest in MuJoCo from the pre-grasp: approach, close,
@@ -293,8 +294,9 @@ def _choose_approaches(
         )
         tg_k = [_rows(tg, todo) for tg in tgs]
         clear_k = _approach_clear(
-            arms, tg_k, sub, wrist, ik_k, ik_g, todo, rc.path_checks, tol, cfg.ik.kernels
-        )
+            arms, tg_k, sub, wrist, ik_k, ik_g, todo, rc.path_checks, tol, cfg.ik.kernels,
+            [q[todo] for q in q_open],
+        )  # fmt: skip
         reach_k = ik_k.reachable
         free_k = torch.ones_like(reach_k)
         for r in ik_k.arms:
@@ -374,10 +376,13 @@ def _approach_clear(
     n: int,
     tol: float,
     kernels: str,
+    q_open: Sequence[torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """(P,) bool: the joint-space approach paths of rows ``rows`` (pre-grasp ``ik_p``, whose
     rows are ``rows``, to the grasp ``ik_g``) clear the table, the object and the other arm
-    at ``n`` points."""
+    at ``n`` points; with two arms and the approach's hand joints ``q_open`` (per arm (P, J)),
+    the two hands do not overlap anywhere on the path more than where it ends (the grasp's
+    wrist poses) by ``-tol``."""
     P = rows.shape[0]
     ok = torch.ones(P, dtype=torch.bool)
     paths = []
@@ -391,7 +396,27 @@ def _approach_clear(
         same = torch.arange(n)[None].expand(P, -1)
         c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths, strict=True))
         ok &= (_pair_clearance(c0, c1, same, same, kernels) >= tol).all(1)
+        if q_open is not None:
+            ok &= _hands_apart(arms, paths, q_open, tol)
     return ok
+
+
+def _hands_apart(
+    arms: Sequence[ArmHand], paths: Sequence[torch.Tensor], q_hand: Sequence[torch.Tensor], tol: float
+) -> torch.Tensor:
+    """(P,) bool: two hands with joints ``q_hand[h] (P, J)`` carried along the arm paths
+    ``paths[h] (P, n, 6)`` never overlap by more than ``-tol`` beyond their overlap at the
+    paths' last point (hand capsules, the simulator's hand geometry)."""
+    P, n, _ = paths[0].shape
+    fks = [
+        arm.forward_kinematics(p.reshape(P * n, 6), q.to(p.dtype).repeat_interleave(n, 0)).hand
+        for arm, p, q in zip(arms, paths, q_hand, strict=True)
+    ]
+    assert fks[0] is not None
+    assert fks[1] is not None
+    d = arms[0].hand.hand_hand_distance(fks[0], arms[1].hand, fks[1]).reshape(P, n, -1)  # (P, n, C * C')
+    need = torch.clamp(d[:, -1], max=0.0) + tol  # (P, C * C'); tol <= 0
+    return (d >= need[:, None]).all(dim=2).all(dim=1)
 
 
 def concat_plans(plans: Sequence[RolloutPlan]) -> RolloutPlan:

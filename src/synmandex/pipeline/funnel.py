@@ -429,27 +429,36 @@ def derived_hand_grasps(
     ``cfg.sim.derive.method`` ``"contact"`` moves each grounded contact along its normal
     (:func:`~synmandex.sim.derive.derive_contact_grasps`); ``"palm"`` is the palm rule.
     """
-    from synmandex.sim.derive import derive_contact_grasps
+    from synmandex.sim.derive import clear_pregrasps, derive_contact_grasps
     from synmandex.sim.record import HandGrasp, derive_hand_grasp
 
     dc = cfg.sim.derive
     out: list[list[Any]] = [[] for _ in rows]
-    for h, hand in enumerate(problem.hands):
-        T_w = np.einsum("ij,bjk->bik", T_world_object, T_g[rows, h])  # (k, 4, 4)
-        if dc.method == "palm":
+    if dc.method == "palm":
+        for h, hand in enumerate(problem.hands):
+            T_w = np.einsum("ij,bjk->bik", T_world_object, T_g[rows, h])  # (k, 4, 4)
             for k, i in enumerate(rows):
                 out[k].append(derive_hand_grasp(hand, T_w[k], q_g[i, h], dc))
-            continue
+        return [tuple(o) for o in out]
+    T_ws, ds = [], []
+    for h, hand in enumerate(problem.hands):
+        T_w = np.einsum("ij,bjk->bik", T_world_object, T_g[rows, h])  # (k, 4, 4)
         _, link, p_o, n_o = _hand_contacts(problem, contacts, rows, h)
         R_wo, t_wo = T_world_object[:3, :3], T_world_object[:3, 3]
         p_w = p_o @ R_wo.T + t_wo  # (k, R, 3)
         n_w = n_o @ R_wo.T
-        d = derive_contact_grasps(hand, T_w, q_g[rows, h], link, p_w, n_w, dc)
+        T_ws.append(T_w)
+        ds.append(derive_contact_grasps(hand, T_w, q_g[rows, h], link, p_w, n_w, dc))
+    q_pre = tuple(d.q_pregrasp for d in ds)
+    if dc.pregrasp_overlap_tol_m is not None:
+        q_grasp = tuple(q_g[rows, h] for h in range(len(ds)))
+        q_pre, _ = clear_pregrasps(problem.hands, tuple(T_ws), q_grasp, q_pre, dc.pregrasp_overlap_tol_m)
+    for h, (hand, T_w, d) in enumerate(zip(problem.hands, T_ws, ds, strict=True)):
         for k, i in enumerate(rows):
             out[k].append(
                 HandGrasp(
                     hand.name, d.T_world_wrist_pregrasp[k], T_w[k].copy(), T_w[k].copy(),
-                    d.q_pregrasp[k], q_g[i, h].copy(), d.q_squeeze[k],
+                    q_pre[h][k], q_g[i, h].copy(), d.q_squeeze[k],
                 )
             )  # fmt: skip
     if dc.method == "contact" and dc.squeeze_rule == "balanced" and len(rows):

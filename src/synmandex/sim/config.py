@@ -78,6 +78,11 @@ class DeriveConfig(Config):
     ``balanced_peak_rad`` past the grasp (:func:`synmandex.sim.derive.torque_squeeze`; the
     caller computes the forces, as ``generate`` does). A grasp with no balanced forces keeps
     the depth rule.
+
+    ``pregrasp_overlap_tol_m`` (with ``method = "contact"``, in ``generate``): the contact
+    rule's pre-grasp joints are pulled back towards the grasp until no link pair (within a
+    hand, or between two hands) overlaps more than at the grasp plus this
+    (:func:`synmandex.sim.derive.clear_pregrasps`); ``None`` keeps them as derived.
     """
 
     pregrasp_backoff_m: float = 0.03
@@ -91,9 +96,12 @@ class DeriveConfig(Config):
     squeeze_rule: Literal["depth", "balanced"] = "depth"
     balanced_peak_rad: float = 0.25
     balanced_mu: float = 0.5
+    pregrasp_overlap_tol_m: float | None = 0.001
 
     def __post_init__(self) -> None:
         require_non_negative("pregrasp_backoff_m", self.pregrasp_backoff_m)
+        if self.pregrasp_overlap_tol_m is not None:
+            require_non_negative("pregrasp_overlap_tol_m", self.pregrasp_overlap_tol_m)
         _require_literal("squeeze_rule", self.squeeze_rule, ("depth", "balanced"))
         require_positive("balanced_peak_rad", self.balanced_peak_rad)
         require_non_negative("balanced_mu", self.balanced_mu)

@@ -186,8 +186,85 @@ def torque_squeeze(
     return out, ok
 
 
+def clear_pregrasps(
+    hands: tuple[HandModel, ...],
+    T_world_wrist: tuple[np.ndarray, ...],
+    q_grasp: tuple[np.ndarray, ...],
+    q_pregrasp: tuple[np.ndarray, ...],
+    tol_m: float,
+    steps: int = 4,
+) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+    """Pre-grasp joints pulled back towards the grasp until no link pair overlaps more than
+    at the grasp: within each hand (its self-collision pairs) and, with two hands, between
+    them (every capsule pair, both hands at the wrist poses ``T_world_wrist``).
+
+    Opening the contacts along their normals (:func:`derive_contact_grasps`) can swing a
+    finger into its neighbour or into the other hand; the simulator then starts with links
+    interpenetrating and its contact forces shove joints far past their limits. Each grasp
+    keeps the largest fraction ``a`` in ``1, 1 - 1/steps, ..., 0`` of its step such that
+    ``q_grasp + a (q_pregrasp - q_grasp)`` has every pair distance at least
+    ``min(d_grasp, 0) - tol_m`` (``a = 0``, the grasp joints, always qualifies); the same
+    ``a`` for every hand of a grasp.
+
+    Args:
+        hands: the H (1 or 2) hands; per hand ``T_world_wrist`` (B, 4, 4) wrist poses,
+            ``q_grasp`` and ``q_pregrasp`` (B, J_h) joints.
+        tol_m: overlap allowed beyond the grasp's, metres.
+        steps: fractions tried between 1 and 0.
+
+    Returns:
+        per hand (B, J_h) pre-grasp joints and the (B,) fraction kept.
+    """
+    H = len(hands)
+    if not (len(T_world_wrist) == len(q_grasp) == len(q_pregrasp) == H) or H not in (1, 2):
+        raise ShapeError(
+            f"need one or two hands and one wrist pose, grasp and pre-grasp per hand, got {H} hands, "
+            f"{len(T_world_wrist)}, {len(q_grasp)}, {len(q_pregrasp)}"
+        )
+    if steps < 1:
+        raise ShapeError(f"steps must be >= 1, got {steps}")
+    B = int(np.asarray(q_grasp[0]).shape[0])
+    alphas = np.linspace(1.0, 0.0, steps + 1)  # (A,) the last is 0: the grasp joints
+    A = alphas.shape[0]
+    if B == 0:
+        return tuple(np.asarray(q, dtype=np.float64).copy() for q in q_pregrasp), np.zeros(0)
+    ok = np.ones((A, B), dtype=bool)
+    fks = []
+    for hand, T, qg, qp in zip(hands, T_world_wrist, q_grasp, q_pregrasp, strict=True):
+        qg_t = torch.as_tensor(np.asarray(qg, dtype=np.float64))
+        qp_t = torch.as_tensor(np.asarray(qp, dtype=np.float64))
+        if qg_t.shape != (B, hand.num_joints) or qp_t.shape != qg_t.shape:
+            raise ShapeError(
+                f"need q_grasp and q_pregrasp ({B}, {hand.num_joints}) for {hand.name}, "
+                f"got {tuple(qg_t.shape)} and {tuple(qp_t.shape)}"
+            )
+        a = torch.as_tensor(alphas)[:, None, None]
+        q_all = (qg_t[None] + a * (qp_t - qg_t)[None]).reshape(A * B, -1)  # (A * B, J)
+        T_t = torch.as_tensor(np.asarray(T, dtype=np.float64))
+        T_all = T_t[None].expand(A, -1, -1, -1).reshape(A * B, 4, 4)
+        fk = hand.forward_kinematics(q_all, T_all, limits="ignore")
+        fks.append(fk)
+        sc = hand.self_collision_distance(fk).reshape(A, B, -1).numpy()  # (A, B, pairs)
+        if sc.shape[2]:
+            need = np.minimum(sc[-1], 0.0) - tol_m  # (B, pairs) at the grasp joints
+            ok &= (sc >= need[None]).all(axis=2)
+    if H == 2:
+        hh = hands[0].hand_hand_distance(fks[0], hands[1], fks[1]).reshape(A, B, -1).numpy()
+        need = np.minimum(hh[-1], 0.0) - tol_m
+        ok &= (hh >= need[None]).all(axis=2)
+    ok[-1] = True
+    pick = np.argmax(ok, axis=0)  # (B,) the first (largest) fraction that qualifies
+    keep = alphas[pick]
+    out = tuple(
+        np.asarray(qg, dtype=np.float64) + keep[:, None] * (np.asarray(qp, dtype=np.float64) - np.asarray(qg))
+        for qg, qp in zip(q_grasp, q_pregrasp, strict=True)
+    )
+    return out, keep
+
+
 __all__ = [
     "ContactDerivation",
+    "clear_pregrasps",
     "contact_jacobians",
     "derive_contact_grasps",
     "torque_squeeze",
