@@ -23,6 +23,7 @@ from synmandex.arm.rollout import (
     save_rollouts,
 )
 from synmandex.arm.scene import ArmScene, arm_scene_xml
+from synmandex.errors import ShapeError
 from synmandex.objects import PreparedObject, prepare
 
 YAW = np.pi / 2  # the box's long side across the two palms
@@ -148,6 +149,8 @@ def test_rollout_config_validation() -> None:
 
     with pytest.raises(ConfigError, match="lift_height_m must exceed lift_threshold_m"):
         RolloutConfig(lift_height_m=0.05)
+    with pytest.raises(ConfigError, match="approach_clearance_m"):
+        RolloutConfig(approach_clearance_m=-0.001)
     with pytest.raises(ConfigError, match="timestep"):
         RolloutConfig(timestep=0.5)
     with pytest.raises(ConfigError, match="approaches"):
@@ -256,3 +259,42 @@ def test_approach_paths_that_bring_the_hands_together_are_caught(box: PreparedOb
     pre = [torch.as_tensor(plan.q_arm_pre[h][0]) for h in range(2)]
     q_open = [torch.as_tensor(plan.q_hand_open[h]) for h in range(2)]
     assert bool(_hands_apart(arms, [path(pre[h], q_g[h]) for h in range(2)], q_open, tol)[0])
+
+
+def test_an_approach_whose_open_fingers_reach_into_the_table_falls_back() -> None:
+    """Fingers pointing down 17 cm above the table: the open hand's fingertips reach 3.6 cm
+    into it, curled they clear it by 4 cm. Approaching with the open hand is an
+    ``approach_collision`` (the approach is checked with the hand joints it approaches with);
+    with the curled joints as the fallback the same task is planned, approaching curled."""
+    cfg = ArmConfig(layout=default_layout("right"))
+    arms = build_arms(cfg.layout)
+    hand = arms[0].hand
+    q_open = hand.q_open.numpy()
+    q_curl = q_open.copy()
+    for j, name in enumerate(hand.joint_names):
+        if "thumb" not in name and name.endswith(("joint1", "joint2")):
+            q_curl[j] = 1.6
+    T = np.eye(4)
+    T[:3, :3] = [[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]  # fingers down, palm to +x
+    T[:3, 3] = [0.45, -0.1, cfg.layout.table_height + 0.17]
+    T_wo = np.eye(4)
+    T_wo[:3, 3] = [0.45, 0.3, cfg.layout.table_height]  # no object in the way (no SDF)
+
+    def lowest(q: np.ndarray) -> float:
+        fk = hand.forward_kinematics(torch.as_tensor(q)[None], torch.as_tensor(T)[None], limits="ignore")
+        up = torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)
+        return float(hand.plane_distance(fk, up, cfg.layout.table_height).min())
+
+    assert lowest(q_open) < -0.03
+    assert lowest(q_curl) > 0.03
+    gen = torch.Generator().manual_seed(0)
+    plan = plan_rollouts(arms, [T[None]], [q_curl[None]], T_wo, None, cfg, gen)
+    assert plan.label == ("approach_collision",)
+    gen = torch.Generator().manual_seed(0)
+    back = plan_rollouts(
+        arms, [T[None]], [q_curl[None]], T_wo, None, cfg, gen, q_hand_pre_fallback=[q_curl[None]]
+    )
+    assert back.label == (None,)
+    np.testing.assert_allclose(back.q_hand_open[0][0], q_curl)
+    with pytest.raises(ShapeError, match="q_hand_pre_fallback"):
+        plan_rollouts(arms, [T[None]], [q_curl[None]], T_wo, None, cfg, gen, q_hand_pre_fallback=[q_curl])

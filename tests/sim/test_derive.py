@@ -228,3 +228,25 @@ def test_clear_pregrasps_bad_input(hand: HandModel) -> None:
     (out,), keep = clear_pregrasps((hand,), (T[:0],), (q[:0],), (q[:0],), 0.001)
     assert out.shape == (0, hand.num_joints)
     assert keep.shape == (0,)
+
+
+def test_clear_pregrasps_keeps_fingers_off_the_table(hand: HandModel) -> None:
+    """Curled at the grasp the fingers clear a table 18 cm below the wrist (fingers pointing
+    down); opened at the pre-grasp they reach through it. The pre-grasp is pulled back until
+    every capsule keeps the clearance (or its grasp distance, if smaller); without the table
+    it is kept."""
+    T = np.eye(4)[None]
+    q_grasp, q_pre = _curled(hand)[None], hand.q_open.numpy()[None]
+    table = ((0.0, 0.0, 1.0), -0.18)
+
+    def lowest(q: np.ndarray) -> float:
+        fk = hand.forward_kinematics(torch.as_tensor(q), torch.as_tensor(T), limits="ignore")
+        return float(hand.plane_distance(fk, torch.tensor(table[0], dtype=torch.float64), table[1]).min())
+
+    assert lowest(q_grasp) > 0.002
+    assert lowest(q_pre) < -0.01
+    (q,), keep = clear_pregrasps((hand,), (T,), (q_grasp,), (q_pre,), 0.001, table=table)
+    assert 0.0 < keep[0] < 1.0
+    assert lowest(q) >= 0.002 - 1e-9
+    (_,), keep_free = clear_pregrasps((hand,), (T,), (q_grasp,), (q_pre,), 0.001)
+    assert keep_free[0] == 1.0

@@ -190,8 +190,11 @@ class RolloutConfig(Config):
     the other arm) the next of ``approaches`` is tried: ``(direction, fraction)`` moves the
     pre-grasp ``fraction * pregrasp_backoff_m`` back along ``"palm"`` (the palm normal),
     ``"up"`` (world z) or ``"palm+up"`` (their normalised sum), and the first that is
-    reachable and clear wins; ``close`` to the grasp joints; ``squeeze`` ``squeeze_rad`` further along the
-    hand's closing direction; ``lift`` the wrists up by ``lift_height_m``; ``hold`` still.
+    reachable and clear wins (the approach path keeps the arm and hand capsules at least
+    ``approach_clearance_m`` above the table and the two arms that far apart: the simulation
+    labels any such contact during the approach); ``close`` to the grasp joints; ``squeeze``
+    ``squeeze_rad`` further along the hand's closing direction; ``lift`` the wrists up by
+    ``lift_height_m``; ``hold`` still.
     Paths between configurations are joint-space lines, collision-checked at
     ``path_checks`` points. The lift succeeds when the object's height rises more than
     ``lift_threshold_m`` at some step of the lift or hold phases and is still more than
@@ -214,6 +217,7 @@ class RolloutConfig(Config):
     lift_height_m: float = 0.15
     lift_threshold_m: float = 0.1
     path_checks: int = 8
+    approach_clearance_m: float = 0.0
     timestep: float = 0.004
     control_every: int = 5
     arm_kp: float = 3000.0
@@ -247,7 +251,7 @@ class RolloutConfig(Config):
                     f"approaches must be (direction, fraction) pairs with direction in "
                     f"{APPROACH_DIRECTIONS} and 0 < fraction <= 2, got {a!r}"
                 )
-        for name in ("squeeze_s", "hold_s", "squeeze_rad", "arm_kv"):
+        for name in ("squeeze_s", "hold_s", "squeeze_rad", "arm_kv", "approach_clearance_m"):
             require_non_negative(name, getattr(self, name))
         require_in_range("timestep", self.timestep, 1e-4, 0.02)
         if not (isinstance(self.control_every, int) and self.control_every >= 1):

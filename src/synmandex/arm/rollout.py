@@ -134,6 +134,7 @@ def plan_rollouts(
     generator: torch.Generator | None = None,
     q_hand_pre: Sequence[np.ndarray] | None = None,
     q_hand_squeeze: Sequence[np.ndarray] | None = None,
+    q_hand_pre_fallback: Sequence[np.ndarray] | None = None,
 ) -> RolloutPlan:
     """Keyframes and kinematic labels of B grasp tasks (module docstring).
 
@@ -148,6 +149,9 @@ def plan_rollouts(
         q_hand_squeeze: optional ``(B, J)`` per arm: the hand joints of the squeeze, lift and
             hold (default ``q + RolloutConfig.squeeze_rad`` along the hand's closing
             direction), e.g. a balanced squeeze (:func:`synmandex.sim.derive.torque_squeeze`).
+        q_hand_pre_fallback: optional ``(B, J)`` per arm: approach hand joints tried where no
+            approach with ``q_hand_pre`` (or the open hand) is clear, e.g. an open hand whose
+            fingers would brush the table falls back to a contact-derived pre-grasp.
     """
     t0 = time.perf_counter()
     cfg = config or ArmConfig()
@@ -163,6 +167,7 @@ def plan_rollouts(
     scene = SceneGeometry(h_table, sdf, _tensor(Two))
     ik_g = solve_ik(build_ik_problem(arms, T_g, q_g, scene, cfg.ik), generator)
     q_open, q_sq, T_lift = [], [], []
+    q_fall: list[torch.Tensor] = []
     for h, (arm, T, q) in enumerate(zip(arms, T_g, q_g, strict=True)):
         Tl = T.clone()
         Tl[:, 2, 3] += rc.lift_height_m
@@ -170,12 +175,9 @@ def plan_rollouts(
         if q_hand_pre is None:
             q_open.append(arm.hand.q_open[None].expand(B, -1).clone())
         else:
-            qp = _tensor(q_hand_pre[h])
-            if qp.shape != (B, arm.hand.num_joints):
-                raise ShapeError(
-                    f"q_hand_pre[{h}] must be ({B}, {arm.hand.num_joints}), got {tuple(qp.shape)}"
-                )
-            q_open.append(qp)
+            q_open.append(_joints("q_hand_pre", h, q_hand_pre[h], B, arm))
+        if q_hand_pre_fallback is not None:
+            q_fall.append(_joints("q_hand_pre_fallback", h, q_hand_pre_fallback[h], B, arm))
         if q_hand_squeeze is None:
             sq = q + rc.squeeze_rad * torch.as_tensor(squeeze_direction(arm.hand))
         else:
@@ -195,8 +197,9 @@ def plan_rollouts(
     n = rc.path_checks
     tol = -cfg.ik.max_penetration_m
     tgs = [build_ik_problem([arm], [T_g[h]], [q_g[h]], scene, wrist).targets[0] for h, arm in enumerate(arms)]
-    ik_p, pre_reach, pre_free, approach_ok = _choose_approaches(
-        arms, T_g, q_open, init, ik_g, tgs, scene, cfg, generator
+    hand_options = [q_open, q_fall] if q_fall else [q_open]
+    ik_p, pre_reach, pre_free, approach_ok, q_open = _choose_approaches(
+        arms, T_g, hand_options, init, ik_g, scene, cfg, generator
     )
     # lift path against the table and, with two arms, the other arm
     lift_ok = torch.ones(B, dtype=torch.bool)
@@ -242,6 +245,14 @@ def plan_rollouts(
     )
 
 
+def _joints(what: str, h: int, q: np.ndarray | torch.Tensor, B: int, arm: ArmHand) -> torch.Tensor:
+    """``q`` as a (B, J) tensor of arm ``h``'s hand joints, else :class:`ShapeError`."""
+    t = _tensor(q)
+    if t.shape != (B, arm.hand.num_joints):
+        raise ShapeError(f"{what}[{h}] must be ({B}, {arm.hand.num_joints}), got {tuple(t.shape)}")
+    return t
+
+
 def unreachable_reasons(
     arms: Sequence[ArmHand], keyframes: Mapping[str, IKResult], b: int, cfg: IKConfig
 ) -> str:
@@ -259,18 +270,19 @@ def unreachable_reasons(
 def _choose_approaches(
     arms: Sequence[ArmHand],
     T_g: Sequence[torch.Tensor],
-    q_open: Sequence[torch.Tensor],
+    hand_options: Sequence[Sequence[torch.Tensor]],
     init: Sequence[torch.Tensor],
     ik_g: IKResult,
-    tgs: Sequence[ArmTargets],
     scene: SceneGeometry,
     cfg: ArmConfig,
     generator: torch.Generator | None,
-) -> tuple[IKResult, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Pre-grasp IK per candidate from the first of ``cfg.rollout.approaches`` whose pre-grasp
-    is reachable and clear and whose approach path is clear (every candidate tries the first;
-    the others only where the ones before failed; a candidate that none suits keeps the first's
-    result). Returns the pre-grasp IK and (B,) bools: reachable, collision free, path clear."""
+) -> tuple[IKResult, torch.Tensor, torch.Tensor, torch.Tensor, list[torch.Tensor]]:
+    """Pre-grasp IK per candidate from the first approach hand joints of ``hand_options``
+    (each per arm (B, J)) and the first of ``cfg.rollout.approaches`` whose pre-grasp is
+    reachable and clear and whose approach path is clear, with those hand joints (every
+    candidate tries the first pair; the others only where the ones before failed; a candidate
+    that none suits keeps the first's result). Returns the pre-grasp IK, (B,) bools:
+    reachable, collision free, path clear, and the chosen approach hand joints per arm."""
     rc = cfg.rollout
     B = T_g[0].shape[0]
     local = dataclasses.replace(cfg.ik, analytic_seeds=False, random_seeds=0, lambda_coll=0.0)
@@ -280,40 +292,50 @@ def _choose_approaches(
     reach = torch.zeros(B, dtype=torch.bool)
     free = torch.zeros(B, dtype=torch.bool)
     clear = torch.zeros(B, dtype=torch.bool)
+    chosen = [q.clone() for q in hand_options[0]]
     todo = torch.arange(B)
-    for direction, fraction in rc.approaches:
-        T_pre = [
-            T[todo] - _approach_offset(arm, T[todo], direction, fraction * rc.pregrasp_backoff_m)
-            for arm, T in zip(arms, T_g, strict=True)
-        ]
-        sub = _rows_scene(scene, todo)
-        ik_k = solve_ik(
-            build_ik_problem(arms, T_pre, [q[todo] for q in q_open], sub, local),
-            generator,
-            [x[todo] for x in init],
-        )
-        tg_k = [_rows(tg, todo) for tg in tgs]
-        clear_k = _approach_clear(
-            arms, tg_k, sub, wrist, ik_k, ik_g, todo, rc.path_checks, tol, cfg.ik.kernels,
-            [q[todo] for q in q_open],
-        )  # fmt: skip
-        reach_k = ik_k.reachable
-        free_k = torch.ones_like(reach_k)
-        for r in ik_k.arms:
-            free_k &= r.collision_free
-        good = reach_k & free_k & clear_k
-        if ik_p is None:  # the first approach fills every row
-            ik_p, reach, free, clear = ik_k, reach_k, free_k, clear_k
-        else:
-            ik_p = _replace_rows(ik_p, ik_k, todo, good)
-            for v in (reach, free, clear):
-                v[todo[good]] = True
-        todo = todo[~good]
-        if todo.numel() == 0:
-            break
-    if ik_p is None:
+    if not rc.approaches:
         raise ShapeError("RolloutConfig.approaches must name at least one approach")
-    return ik_p, reach, free, clear
+    for q_open in hand_options:
+        # the approach's table check with the hand joints it approaches with
+        tgs_open = [
+            build_ik_problem([arm], [T_g[h]], [q_open[h]], scene, wrist).targets[0]
+            for h, arm in enumerate(arms)
+        ]
+        for direction, fraction in rc.approaches:
+            if todo.numel() == 0:
+                break
+            T_pre = [
+                T[todo] - _approach_offset(arm, T[todo], direction, fraction * rc.pregrasp_backoff_m)
+                for arm, T in zip(arms, T_g, strict=True)
+            ]
+            sub = _rows_scene(scene, todo)
+            ik_k = solve_ik(
+                build_ik_problem(arms, T_pre, [q[todo] for q in q_open], sub, local),
+                generator,
+                [x[todo] for x in init],
+            )
+            tg_k = [_rows(tg, todo) for tg in tgs_open]
+            clear_k = _approach_clear(
+                arms, tg_k, sub, wrist, ik_k, ik_g, todo, rc.path_checks, rc.approach_clearance_m,
+                cfg.ik.kernels, [q[todo] for q in q_open], hand_tol=tol,
+            )  # fmt: skip
+            reach_k = ik_k.reachable
+            free_k = torch.ones_like(reach_k)
+            for r in ik_k.arms:
+                free_k &= r.collision_free
+            good = reach_k & free_k & clear_k
+            if ik_p is None:  # the first approach fills every row
+                ik_p, reach, free, clear = ik_k, reach_k, free_k, clear_k
+            else:
+                ik_p = _replace_rows(ik_p, ik_k, todo, good)
+                for v in (reach, free, clear):
+                    v[todo[good]] = True
+            for h in range(len(arms)):
+                chosen[h][todo[good]] = q_open[h][todo[good]]
+            todo = todo[~good]
+    assert ik_p is not None
+    return ik_p, reach, free, clear, chosen
 
 
 def _approach_offset(arm: ArmHand, T: torch.Tensor, direction: str, distance: float) -> torch.Tensor:
@@ -377,12 +399,14 @@ def _approach_clear(
     tol: float,
     kernels: str,
     q_open: Sequence[torch.Tensor] | None = None,
+    hand_tol: float | None = None,
 ) -> torch.Tensor:
     """(P,) bool: the joint-space approach paths of rows ``rows`` (pre-grasp ``ik_p``, whose
     rows are ``rows``, to the grasp ``ik_g``) clear the table, the object and the other arm
-    at ``n`` points; with two arms and the approach's hand joints ``q_open`` (per arm (P, J)),
-    the two hands do not overlap anywhere on the path more than where it ends (the grasp's
-    wrist poses) by ``-tol``."""
+    by at least ``tol`` (negative: an allowed overlap) at ``n`` points; with two arms and the
+    approach's hand joints ``q_open`` (per arm (P, J)), the two hands do not overlap anywhere
+    on the path more than where it ends (the grasp's wrist poses) by ``-hand_tol`` (default
+    ``tol``)."""
     P = rows.shape[0]
     ok = torch.ones(P, dtype=torch.bool)
     paths = []
@@ -397,7 +421,7 @@ def _approach_clear(
         c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths, strict=True))
         ok &= (_pair_clearance(c0, c1, same, same, kernels) >= tol).all(1)
         if q_open is not None:
-            ok &= _hands_apart(arms, paths, q_open, tol)
+            ok &= _hands_apart(arms, paths, q_open, tol if hand_tol is None else hand_tol)
     return ok
 
 

@@ -93,7 +93,9 @@ class GenerateConfig(Config):
     ``"contact"`` the arms approach with those pre-grasp joints too, ``"open"`` with the hands
     open, ``"auto"`` (default) contact for two hands and open for one (measured: two hands on
     mug, box, bottle, apple 19 -> 37 of 192 admitted with contact, one hand 88 -> 67: the
-    partly closed hand slips more often when it closes alone; docs/generate.md).
+    partly closed hand slips more often when it closes alone; docs/generate.md), the one hand
+    falling back to the contact-derived joints where the open hand's approach is not clear
+    (its fingers would reach into the table at the grasp's wrist pose).
     With ``arm_mounts`` the grasp optimiser also keeps the arm links that move with each
     wrist (:meth:`~synmandex.arm.robot.ArmHand.mount_capsules`) out of the object, above the
     table and clear of the other hand, so that two arms fit beside each other (docs/generate.md).

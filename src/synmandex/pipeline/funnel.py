@@ -452,7 +452,11 @@ def derived_hand_grasps(
     q_pre = tuple(d.q_pregrasp for d in ds)
     if dc.pregrasp_overlap_tol_m is not None:
         q_grasp = tuple(q_g[rows, h] for h in range(len(ds)))
-        q_pre, _ = clear_pregrasps(problem.hands, tuple(T_ws), q_grasp, q_pre, dc.pregrasp_overlap_tol_m)
+        T_obj = tuple(T_g[rows, h] for h in range(len(ds)))  # object frame, as the table plane
+        table = (problem.table.normal, problem.table.offset) if problem.table is not None else None
+        q_pre, _ = clear_pregrasps(
+            problem.hands, T_obj, q_grasp, q_pre, dc.pregrasp_overlap_tol_m, table=table
+        )
     for h, (hand, T_w, d) in enumerate(zip(problem.hands, T_ws, ds, strict=True)):
         for k, i in enumerate(rows):
             out[k].append(
@@ -618,7 +622,8 @@ def _arm(
     """IK and lift rollouts of the stable candidates; (candidate, result) of every simulated one.
 
     With ``cfg.arm_pregrasp`` ``"contact"`` (``"auto"`` with two hands) the hands approach
-    with the floating check's contact-derived pre-grasp joints ``q_pre`` (N, H, J); else open.
+    with the floating check's contact-derived pre-grasp joints ``q_pre`` (N, H, J); else open
+    (``"auto"`` with one hand: open where that approach is clear, else the derived joints).
     With ``cfg.arm_squeeze`` ``"derived"`` they squeeze with the floating check's squeeze
     joints ``q_sq`` (N, H, J), else by ``RolloutConfig.squeeze_rad`` along the closing
     direction (docs/generate.md).
@@ -642,9 +647,15 @@ def _arm(
     T_w = [np.einsum("bij,bjk->bik", T_wo, T_g[live, k]) for k in order]
     q_h = [q_g[live, k] for k in order]
     contact = cfg.arm_pregrasp == "contact" or (cfg.arm_pregrasp == "auto" and len(hands) == 2)
-    q_app = [q_pre[live, k] for k in order] if contact else None
+    q_derived = [q_pre[live, k] for k in order]
+    q_app = q_derived if contact else None
+    # one hand, "auto": open, else (an open finger would brush the table) the derived joints
+    q_fall = q_derived if cfg.arm_pregrasp == "auto" and not contact else None
     q_press = [q_sq[live, k] for k in order] if cfg.arm_squeeze == "derived" else None
-    plan = plan_rollouts(arms, T_w, q_h, T_wo, obj.sdf, acfg, gen, q_hand_pre=q_app, q_hand_squeeze=q_press)
+    plan = plan_rollouts(
+        arms, T_w, q_h, T_wo, obj.sdf, acfg, gen,
+        q_hand_pre=q_app, q_hand_squeeze=q_press, q_hand_pre_fallback=q_fall,
+    )  # fmt: skip
     ik = plan.ik_grasp
     pos = torch.stack([a.wrist_pos_err_m for a in ik.arms]).amax(0).double().numpy()
     rot = torch.stack([a.wrist_rot_err_deg for a in ik.arms]).amax(0).double().numpy()

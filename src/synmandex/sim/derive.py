@@ -193,10 +193,15 @@ def clear_pregrasps(
     q_pregrasp: tuple[np.ndarray, ...],
     tol_m: float,
     steps: int = 4,
+    table: tuple[tuple[float, float, float], float] | None = None,
+    table_clearance_m: float = 0.002,
 ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
     """Pre-grasp joints pulled back towards the grasp until no link pair overlaps more than
     at the grasp: within each hand (its self-collision pairs) and, with two hands, between
-    them (every capsule pair, both hands at the wrist poses ``T_world_wrist``).
+    them (every capsule pair, both hands at the wrist poses ``T_world_wrist``); with a
+    ``table`` plane, until no capsule comes closer to it than ``table_clearance_m`` or its
+    distance at the grasp, whichever is smaller (the approach ends with the pre-grasp joints
+    at the grasp's wrist pose, and a finger that swings into the table there touches it).
 
     Opening the contacts along their normals (:func:`derive_contact_grasps`) can swing a
     finger into its neighbour or into the other hand; the simulator then starts with links
@@ -211,6 +216,9 @@ def clear_pregrasps(
             ``q_grasp`` and ``q_pregrasp`` (B, J_h) joints.
         tol_m: overlap allowed beyond the grasp's, metres.
         steps: fractions tried between 1 and 0.
+        table: optional ``(normal, offset)`` plane ``normal . x = offset`` in the frame of
+            ``T_world_wrist`` (free side along ``normal``, a unit vector).
+        table_clearance_m: the distance to the table a capsule keeps (or its grasp's).
 
     Returns:
         per hand (B, J_h) pre-grasp joints and the (B,) fraction kept.
@@ -248,6 +256,10 @@ def clear_pregrasps(
         if sc.shape[2]:
             need = np.minimum(sc[-1], 0.0) - tol_m  # (B, pairs) at the grasp joints
             ok &= (sc >= need[None]).all(axis=2)
+        if table is not None:
+            n_t = torch.as_tensor(np.asarray(table[0], dtype=np.float64))
+            dt = hand.plane_distance(fk, n_t, float(table[1])).reshape(A, B, -1).numpy()  # (A, B, C)
+            ok &= (dt >= np.minimum(dt[-1], table_clearance_m)[None] - 1e-9).all(axis=2)
     if H == 2:
         hh = hands[0].hand_hand_distance(fks[0], hands[1], fks[1]).reshape(A, B, -1).numpy()
         need = np.minimum(hh[-1], 0.0) - tol_m
