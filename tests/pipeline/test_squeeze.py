@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any
+
 import numpy as np
 import torch
 
@@ -10,7 +13,8 @@ from synmandex.grasp.problem import build_grasp_problem
 from synmandex.grasp.wrench import balanced_contact_forces
 from synmandex.hands import HandModel, get_hand
 from synmandex.objects import prepare
-from synmandex.pipeline.funnel import balanced_squeezes
+from synmandex.pipeline.config import GenerateConfig
+from synmandex.pipeline.funnel import balanced_squeezes, derived_hand_grasps
 from synmandex.sim.config import DeriveConfig
 
 
@@ -22,18 +26,17 @@ def _rot(axis: int, angle: float) -> np.ndarray:
     return R
 
 
-def test_two_hands_press_one_balanced_force_set() -> None:
-    """Two hands' fingertip and palm contacts around the box: each hand's squeeze offsets are
-    its joint torques sum_k J_k^T f_k (Jacobians by autograd through the hand's kinematics,
-    forces moved from the object to the wrist frame), for one set of forces that balances
-    across both hands, with one scale: the largest offset over both hands is the peak."""
+def _two_hand_case(B: int, seed: int = 3) -> tuple[Any, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+    """Two hands near the box's centre (random joints and wrists, object frame) touching it
+    with their palm, thumb, index and middle fingertips (normals outward from the centre of
+    mass): the problem, wrists (B, 2, 4, 4), joints (B, 2, J) and the contact arrays."""
     obj = prepare("box")
     hands = (get_hand("xhand_right"), get_hand("xhand_left"))
     problem = build_grasp_problem(hands, obj, GraspConfig())
     com = problem.com.double().numpy()
-    B, H = 2, 2
+    H = 2
     J = hands[0].num_joints
-    rng = np.random.default_rng(3)
+    rng = np.random.default_rng(seed)
     q = np.stack(
         [
             np.stack(
@@ -64,7 +67,18 @@ def test_two_hands_press_one_balanced_force_set() -> None:
                 p_o = T[b, h, :3, :3] @ p_w + T[b, h, :3, 3]
                 on[b, h, i], pts[b, h, i] = True, p_o
                 nrm[b, h, i] = (p_o - com) / np.linalg.norm(p_o - com)  # outward from the COM
-    contacts = {"contact_links": on, "contact_points": pts, "contact_normals": nrm}
+    return problem, T, q, {"contact_links": on, "contact_points": pts, "contact_normals": nrm}
+
+
+def test_two_hands_press_one_balanced_force_set() -> None:
+    """Two hands' fingertip and palm contacts around the box: each hand's squeeze offsets are
+    its joint torques sum_k J_k^T f_k (Jacobians by autograd through the hand's kinematics,
+    forces moved from the object to the wrist frame), for one set of forces that balances
+    across both hands, with one scale: the largest offset over both hands is the peak."""
+    B, H = 2, 2
+    problem, T, q, contacts = _two_hand_case(B)
+    hands, com, J = problem.hands, problem.com.double().numpy(), problem.hands[0].num_joints
+    on, pts, nrm = contacts["contact_links"], contacts["contact_points"], contacts["contact_normals"]
     rows = np.arange(B)
     dc = DeriveConfig(method="contact", squeeze_rule="balanced", balanced_peak_rad=0.05)
     q_sq, ok = balanced_squeezes(problem, T, q, contacts, rows, dc)
@@ -105,3 +119,48 @@ def test_two_hands_press_one_balanced_force_set() -> None:
         assert np.allclose(q_sq[h], expect, atol=1e-6), h
     top = np.maximum(np.abs(q_sq[0] - q[:, 0]).max(1), np.abs(q_sq[1] - q[:, 1]).max(1))
     assert np.allclose(top, 0.05)
+
+
+def test_generate_pregrasps_start_clear_of_both_hands() -> None:
+    """``generate``'s pre-grasps (contact rule): where the derived joints swing links of one
+    hand into each other or into the other hand beyond their overlap at the grasp, they are
+    pulled back until they do not (the capsule distances of both hands, checked here); with
+    ``pregrasp_overlap_tol_m = None`` they are exactly the contact rule's."""
+    B = 8
+    problem, T, q, contacts = _two_hand_case(B, seed=5)
+    T_wo = np.eye(4)
+    rows = np.arange(B)
+    cfg = GenerateConfig()
+    dc = cfg.sim.derive
+    raw_cfg = dataclasses.replace(
+        cfg, sim=dataclasses.replace(cfg.sim, derive=dataclasses.replace(dc, pregrasp_overlap_tol_m=None))
+    )
+    cleared = derived_hand_grasps(problem, T_wo, T, q, contacts, rows, cfg)
+    raw = derived_hand_grasps(problem, T_wo, T, q, contacts, rows, raw_cfg)
+    hands = problem.hands
+
+    def fks(key: str, grasps: list[Any]) -> list[Any]:
+        return [
+            hand.forward_kinematics(
+                torch.as_tensor(np.stack([getattr(g[h], key) for g in grasps])),
+                torch.as_tensor(T[:, h]),
+                limits="ignore",
+            )
+            for h, hand in enumerate(hands)
+        ]
+
+    def pairs(f: list[Any]) -> np.ndarray:  # (B, P) every self and hand-hand pair distance
+        d = [hand.self_collision_distance(fk) for hand, fk in zip(hands, f, strict=True)]
+        d.append(hands[0].hand_hand_distance(f[0], hands[1], f[1]).flatten(1))
+        return torch.cat(d, dim=1).numpy()
+
+    at_grasp = pairs(fks("q_grasp", cleared))
+    d_clear, d_raw = pairs(fks("q_pregrasp", cleared)), pairs(fks("q_pregrasp", raw))
+    tol = dc.pregrasp_overlap_tol_m
+    assert (d_clear >= np.minimum(at_grasp, 0.0) - tol - 1e-9).all()
+    worse = (d_raw < np.minimum(at_grasp, 0.0) - tol).any(axis=1)  # (B,) rows the rule pulled back
+    assert worse.any()
+    for b in range(B):
+        if not worse[b]:
+            for h in range(2):
+                np.testing.assert_allclose(cleared[b][h].q_pregrasp, raw[b][h].q_pregrasp)
