@@ -191,10 +191,10 @@ class RolloutConfig(Config):
     pre-grasp ``fraction * pregrasp_backoff_m`` back along ``"palm"`` (the palm normal),
     ``"up"`` (world z) or ``"palm+up"`` (their normalised sum), and the first that is
     reachable and clear wins (the approach path keeps the arm and hand capsules at least
-    ``approach_clearance_m`` above the table and the two arms that far apart: the simulation
-    labels any such contact during the approach); ``close`` to the grasp joints; ``squeeze``
-    ``squeeze_rad`` further along the hand's closing direction; ``lift`` the wrists up by
-    ``lift_height_m``; ``hold`` still.
+    ``approach_clearance_m`` above the table, or no lower than the grasp itself where that
+    is lower: the simulation labels any table contact during the approach); ``close``
+    to the grasp joints; ``squeeze`` ``squeeze_rad`` further along the hand's closing
+    direction; ``lift`` the wrists up by ``lift_height_m``; ``hold`` still.
     Paths between configurations are joint-space lines, collision-checked at
     ``path_checks`` points. The lift succeeds when the object's height rises more than
     ``lift_threshold_m`` at some step of the lift or hold phases and is still more than
