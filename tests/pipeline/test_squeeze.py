@@ -14,7 +14,7 @@ from synmandex.grasp.wrench import balanced_contact_forces
 from synmandex.hands import HandModel, get_hand
 from synmandex.objects import prepare
 from synmandex.pipeline.config import GenerateConfig
-from synmandex.pipeline.funnel import balanced_squeezes, derived_hand_grasps
+from synmandex.pipeline.funnel import arm_pregrasps, balanced_squeezes, derived_hand_grasps
 from synmandex.sim.config import DeriveConfig
 
 
@@ -121,46 +121,37 @@ def test_two_hands_press_one_balanced_force_set() -> None:
     assert np.allclose(top, 0.05)
 
 
-def test_generate_pregrasps_start_clear_of_both_hands() -> None:
-    """``generate``'s pre-grasps (contact rule): where the derived joints swing links of one
-    hand into each other or into the other hand beyond their overlap at the grasp, they are
-    pulled back until they do not (the capsule distances of both hands, checked here); with
-    ``pregrasp_overlap_tol_m = None`` they are exactly the contact rule's."""
+def test_arm_approach_joints_start_clear_of_both_hands() -> None:
+    """The arms' approach joints (``arm_pregrasps``, from the floating check's contact-rule
+    pre-grasps): where those swing links of one hand into each other or into the other hand
+    beyond their overlap at the grasp, they are pulled back until they do not (the capsule
+    distances of both hands, checked here); the others, and all of them with
+    ``pregrasp_overlap_tol_m = None``, are the contact rule's."""
     B = 8
     problem, T, q, contacts = _two_hand_case(B, seed=5)
-    T_wo = np.eye(4)
     rows = np.arange(B)
     cfg = GenerateConfig()
     dc = cfg.sim.derive
-    raw_cfg = dataclasses.replace(
-        cfg, sim=dataclasses.replace(cfg.sim, derive=dataclasses.replace(dc, pregrasp_overlap_tol_m=None))
-    )
-    cleared = derived_hand_grasps(problem, T_wo, T, q, contacts, rows, cfg)
-    raw = derived_hand_grasps(problem, T_wo, T, q, contacts, rows, raw_cfg)
+    grasps = derived_hand_grasps(problem, np.eye(4), T, q, contacts, rows, cfg)
+    q_raw = np.stack([np.stack([g.q_pregrasp for g in hg]) for hg in grasps])  # (B, 2, J)
+    q_arm = arm_pregrasps(problem.hands, T, q, q_raw, None, dc)
+    off = dataclasses.replace(dc, pregrasp_overlap_tol_m=None)
+    np.testing.assert_array_equal(arm_pregrasps(problem.hands, T, q, q_raw, None, off), q_raw)
     hands = problem.hands
 
-    def fks(key: str, grasps: list[Any]) -> list[Any]:
-        return [
-            hand.forward_kinematics(
-                torch.as_tensor(np.stack([getattr(g[h], key) for g in grasps])),
-                torch.as_tensor(T[:, h]),
-                limits="ignore",
-            )
+    def pairs(qq: np.ndarray) -> np.ndarray:  # (B, P) every self and hand-hand pair distance
+        f = [
+            hand.forward_kinematics(torch.as_tensor(qq[:, h]), torch.as_tensor(T[:, h]), limits="ignore")
             for h, hand in enumerate(hands)
         ]
-
-    def pairs(f: list[Any]) -> np.ndarray:  # (B, P) every self and hand-hand pair distance
         d = [hand.self_collision_distance(fk) for hand, fk in zip(hands, f, strict=True)]
         d.append(hands[0].hand_hand_distance(f[0], hands[1], f[1]).flatten(1))
         return torch.cat(d, dim=1).numpy()
 
-    at_grasp = pairs(fks("q_grasp", cleared))
-    d_clear, d_raw = pairs(fks("q_pregrasp", cleared)), pairs(fks("q_pregrasp", raw))
-    tol = dc.pregrasp_overlap_tol_m
-    assert (d_clear >= np.minimum(at_grasp, 0.0) - tol - 1e-9).all()
-    worse = (d_raw < np.minimum(at_grasp, 0.0) - tol).any(axis=1)  # (B,) rows the rule pulled back
+    at_grasp, d_arm, d_raw = pairs(q), pairs(q_arm), pairs(q_raw)
+    tol = 0.001
+    assert dc.pregrasp_overlap_tol_m == tol
+    assert (d_arm >= np.minimum(at_grasp, 0.0) - tol - 1e-9).all()
+    worse = (d_raw < np.minimum(at_grasp, 0.0) - tol).any(axis=1)  # (B,) rows to pull back
     assert worse.any()
-    for b in range(B):
-        if not worse[b]:
-            for h in range(2):
-                np.testing.assert_allclose(cleared[b][h].q_pregrasp, raw[b][h].q_pregrasp)
+    np.testing.assert_allclose(q_arm[~worse], q_raw[~worse])

@@ -207,7 +207,15 @@ class RolloutConfig(Config):
     """
 
     pregrasp_backoff_m: float = 0.1
-    approaches: tuple[tuple[str, float], ...] = (("palm", 1.0), ("palm+up", 1.0), ("up", 1.0), ("palm", 0.5))
+    approaches: tuple[tuple[str, float], ...] = (
+        ("palm", 1.0),
+        ("palm+up", 1.0),
+        ("up", 1.0),
+        ("palm", 0.5),
+        ("palm+up", 0.5),
+        ("up", 0.5),
+        ("palm", 0.25),
+    )
     approach_s: float = 0.4
     close_s: float = 0.3
     squeeze_s: float = 0.2

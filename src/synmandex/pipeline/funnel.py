@@ -429,7 +429,7 @@ def derived_hand_grasps(
     ``cfg.sim.derive.method`` ``"contact"`` moves each grounded contact along its normal
     (:func:`~synmandex.sim.derive.derive_contact_grasps`); ``"palm"`` is the palm rule.
     """
-    from synmandex.sim.derive import clear_pregrasps, derive_contact_grasps
+    from synmandex.sim.derive import derive_contact_grasps
     from synmandex.sim.record import HandGrasp, derive_hand_grasp
 
     dc = cfg.sim.derive
@@ -449,20 +449,12 @@ def derived_hand_grasps(
         n_w = n_o @ R_wo.T
         T_ws.append(T_w)
         ds.append(derive_contact_grasps(hand, T_w, q_g[rows, h], link, p_w, n_w, dc))
-    q_pre = tuple(d.q_pregrasp for d in ds)
-    if dc.pregrasp_overlap_tol_m is not None:
-        q_grasp = tuple(q_g[rows, h] for h in range(len(ds)))
-        T_obj = tuple(T_g[rows, h] for h in range(len(ds)))  # object frame, as the table plane
-        table = (problem.table.normal, problem.table.offset) if problem.table is not None else None
-        q_pre, _ = clear_pregrasps(
-            problem.hands, T_obj, q_grasp, q_pre, dc.pregrasp_overlap_tol_m, table=table
-        )
     for h, (hand, T_w, d) in enumerate(zip(problem.hands, T_ws, ds, strict=True)):
         for k, i in enumerate(rows):
             out[k].append(
                 HandGrasp(
                     hand.name, d.T_world_wrist_pregrasp[k], T_w[k].copy(), T_w[k].copy(),
-                    q_pre[h][k], q_g[i, h].copy(), d.q_squeeze[k],
+                    d.q_pregrasp[k], q_g[i, h].copy(), d.q_squeeze[k],
                 )
             )  # fmt: skip
     if dc.method == "contact" and dc.squeeze_rule == "balanced" and len(rows):
@@ -470,6 +462,46 @@ def derived_hand_grasps(
         for j in np.flatnonzero(ok).tolist():
             out[j] = [dataclasses.replace(g, q_squeeze=q_sq[h][j]) for h, g in enumerate(out[j])]
     return [tuple(o) for o in out]
+
+
+def arm_pregrasps(
+    hands: Sequence[HandModel],
+    T_object_wrist: np.ndarray,
+    q_grasp: np.ndarray,
+    q_pre: np.ndarray,
+    table: TablePlane | None,
+    dc: DeriveConfig,
+) -> np.ndarray:
+    """The arms' approach joints from the floating check's pre-grasp joints: (k, H, J).
+
+    The floating check collides the hands with the object only, so its contact-derived
+    pre-grasp may swing a finger into a neighbour, into the other hand or into the table; the
+    arm scene collides all of them, and a rollout that starts with links inside each other is
+    shoved out of its joint limits. With ``dc.pregrasp_overlap_tol_m`` set the joints are
+    pulled back towards the grasp until no pair overlaps more than at the grasp
+    (:func:`~synmandex.sim.derive.clear_pregrasps`); ``None`` returns ``q_pre`` unchanged.
+
+    Args:
+        hands: the H hands; ``T_object_wrist`` (k, H, 4, 4) their grasp wrist poses, object
+            frame; ``q_grasp``, ``q_pre`` (k, H, J) grasp and pre-grasp joints.
+        table: the table plane in the object frame (heights do not change with the object's
+            heading on the table), or ``None``.
+    """
+    from synmandex.sim.derive import clear_pregrasps
+
+    if dc.pregrasp_overlap_tol_m is None or q_pre.shape[0] == 0:
+        return q_pre.copy()
+    H = len(hands)
+    plane = (table.normal, table.offset) if table is not None else None
+    out, _ = clear_pregrasps(
+        tuple(hands),
+        tuple(T_object_wrist[:, h] for h in range(H)),
+        tuple(q_grasp[:, h] for h in range(H)),
+        tuple(q_pre[:, h] for h in range(H)),
+        dc.pregrasp_overlap_tol_m,
+        table=plane,
+    )
+    return np.stack(out, axis=1)
 
 
 def balanced_squeezes(
@@ -622,8 +654,9 @@ def _arm(
     """IK and lift rollouts of the stable candidates; (candidate, result) of every simulated one.
 
     With ``cfg.arm_pregrasp`` ``"contact"`` (``"auto"`` with two hands) the hands approach
-    with the floating check's contact-derived pre-grasp joints ``q_pre`` (N, H, J); else open
-    (``"auto"`` with one hand: open where that approach is clear, else the derived joints).
+    with the floating check's contact-derived pre-grasp joints ``q_pre`` (N, H, J), cleared
+    of the hands and the table (:func:`arm_pregrasps`); else open (``"auto"`` with one hand:
+    open where that approach is clear, else the cleared joints).
     With ``cfg.arm_squeeze`` ``"derived"`` they squeeze with the floating check's squeeze
     joints ``q_sq`` (N, H, J), else by ``RolloutConfig.squeeze_rad`` along the closing
     direction (docs/generate.md).
@@ -647,7 +680,9 @@ def _arm(
     T_w = [np.einsum("bij,bjk->bik", T_wo, T_g[live, k]) for k in order]
     q_h = [q_g[live, k] for k in order]
     contact = cfg.arm_pregrasp == "contact" or (cfg.arm_pregrasp == "auto" and len(hands) == 2)
-    q_derived = [q_pre[live, k] for k in order]
+    table = table_plane(T_world_object, acfg.layout.table_height) if cfg.table else None
+    q_clear = arm_pregrasps(hands, T_g[live], q_g[live], q_pre[live], table, cfg.sim.derive)
+    q_derived = [q_clear[:, k] for k in order]
     q_app = q_derived if contact else None
     # one hand, "auto": open, else (an open finger would brush the table) the derived joints
     q_fall = q_derived if cfg.arm_pregrasp == "auto" and not contact else None
