@@ -79,10 +79,11 @@ class DeriveConfig(Config):
     caller computes the forces, as ``generate`` does). A grasp with no balanced forces keeps
     the depth rule.
 
-    ``pregrasp_overlap_tol_m`` (with ``method = "contact"``, in ``generate``): the contact
-    rule's pre-grasp joints are pulled back towards the grasp until no link pair (within a
-    hand, or between two hands) overlaps more than at the grasp plus this
-    (:func:`synmandex.sim.derive.clear_pregrasps`); ``None`` keeps them as derived.
+    ``pregrasp_overlap_tol_m`` (with ``method = "contact"``, in ``generate``): the arms
+    approach with the contact rule's pre-grasp joints pulled back towards the grasp until no
+    link pair (within a hand, or between two hands) overlaps more than at the grasp plus
+    this and no link dips towards the table (:func:`synmandex.pipeline.funnel.arm_pregrasps`);
+    ``None`` keeps them as derived. The floating check always uses them as derived.
     """
 
     pregrasp_backoff_m: float = 0.03
