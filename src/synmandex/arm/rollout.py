@@ -297,6 +297,8 @@ def _choose_approaches(
     if not rc.approaches:
         raise ShapeError("RolloutConfig.approaches must name at least one approach")
     for q_open in hand_options:
+        if todo.numel() == 0:
+            break
         # the approach's table check with the hand joints it approaches with
         tgs_open = [
             build_ik_problem([arm], [T_g[h]], [q_open[h]], scene, wrist).targets[0]
@@ -318,7 +320,7 @@ def _choose_approaches(
             tg_k = [_rows(tg, todo) for tg in tgs_open]
             clear_k = _approach_clear(
                 arms, tg_k, sub, wrist, ik_k, ik_g, todo, rc.path_checks, tol, cfg.ik.kernels,
-                [q[todo] for q in q_open], table_clearance=rc.approach_clearance_m,
+                [q[todo] for q in q_open], rc.approach_clearance_m,
             )  # fmt: skip
             reach_k = ik_k.reachable
             free_k = torch.ones_like(reach_k)
@@ -398,22 +400,16 @@ def _approach_clear(
     n: int,
     tol: float,
     kernels: str,
-    q_open: Sequence[torch.Tensor] | None = None,
-    table_clearance: float | None = None,
+    q_open: Sequence[torch.Tensor],
+    table_clearance: float,
 ) -> torch.Tensor:
     """(P,) bool: the joint-space approach paths of rows ``rows`` (pre-grasp ``ik_p``, whose
     rows are ``rows``, to the grasp ``ik_g``) clear the object and the other arm by at least
-    ``tol`` (negative: an allowed overlap) at ``n`` points, and the table by ``tol`` or, with
-    ``table_clearance``, by that much or by the grasp's own clearance (grasp joints, judged by
-    the grasp IK) where that is less; with two arms and the approach's hand joints ``q_open``
-    (per arm (P, J)), the two hands do not overlap anywhere on the path more than where it
-    ends by ``-tol``."""
-
-    def above(d: torch.Tensor, at_grasp: torch.Tensor) -> torch.Tensor:  # d (P, n), at_grasp (P,)
-        if table_clearance is None:
-            return (d >= tol).all(1)
-        return (d >= torch.clamp(at_grasp[:, None], max=table_clearance)).all(1)
-
+    ``tol`` (negative: an allowed overlap) at ``n`` points, and the table by
+    ``table_clearance`` or by the grasp's own clearance (grasp joints, judged by the grasp IK)
+    where that is less; with two arms and the approach's hand joints ``q_open`` (per arm
+    (P, J)), the two hands do not overlap anywhere on the path more than where it ends by
+    ``-tol``."""
     P = rows.shape[0]
     ok = torch.ones(P, dtype=torch.bool)
     paths = []
@@ -422,14 +418,13 @@ def _approach_clear(
         pa = _path_points(ik_p.arms[h].q_arm, g.arms[h].q_arm, n)  # (P, n, 6)
         paths.append(pa)
         ev = _evaluate(arm, _expand(tgs[h], n), _repeat_scene(scene, n), wrist, pa.reshape(P * n, 6))
-        at_grasp = g.arms[h].table_clearance_m.to(pa.dtype)
-        ok &= above(ev.table.reshape(P, n), at_grasp) & (ev.obj.reshape(P, n) >= tol).all(1)
+        floor = torch.clamp(g.arms[h].table_clearance_m.to(pa.dtype), max=table_clearance)  # (P,)
+        ok &= (ev.table.reshape(P, n) >= floor[:, None]).all(1) & (ev.obj.reshape(P, n) >= tol).all(1)
     if len(arms) == 2:
         same = torch.arange(n)[None].expand(P, -1)
         c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths, strict=True))
         ok &= (_pair_clearance(c0, c1, same, same, kernels) >= tol).all(1)
-        if q_open is not None:
-            ok &= _hands_apart(arms, paths, q_open, tol)
+        ok &= _hands_apart(arms, paths, q_open, tol)
     return ok
 
 

@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from synmandex.cli._lazy import lazy_group
+from synmandex.cli._options import ObjectsOption
 
 
 def register(app: typer.Typer) -> None:
@@ -34,13 +35,7 @@ def _define(bench: typer.Typer) -> None:
 
     @bench.command("paper")
     def paper_cmd(
-        objects: Annotated[
-            list[str],
-            typer.Option(
-                "--objects",
-                help="Library names (mug,box, mug/7), mesh files or a manifest .json; repeat or use commas.",
-            ),
-        ],
+        objects: ObjectsOption,
         out: Annotated[
             Path,
             typer.Option("--out", help="Bench folder: DIR/<mode>/<row> runs, tables.md, tables.json, PNGs."),

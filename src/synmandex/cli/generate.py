@@ -9,19 +9,15 @@ from typing import Annotated
 
 import typer
 
+from synmandex.cli._options import ObjectsOption
+
 
 def register(app: typer.Typer) -> None:
     """Add the ``generate`` command to ``app``."""
 
     @app.command("generate")
     def generate_cmd(
-        objects: Annotated[
-            list[str],
-            typer.Option(
-                "--objects",
-                help="Library names (mug,box, mug/7), mesh files or a manifest .json; repeat or use commas.",
-            ),
-        ],
+        objects: ObjectsOption,
         out: Annotated[
             Path, typer.Option("--out", help="Run folder (dataset.zarr, report.json, report.html).")
         ],

@@ -434,22 +434,17 @@ def derived_hand_grasps(
 
     dc = cfg.sim.derive
     out: list[list[Any]] = [[] for _ in rows]
-    if dc.method == "palm":
-        for h, hand in enumerate(problem.hands):
-            T_w = np.einsum("ij,bjk->bik", T_world_object, T_g[rows, h])  # (k, 4, 4)
-            for k, i in enumerate(rows):
-                out[k].append(derive_hand_grasp(hand, T_w[k], q_g[i, h], dc))
-        return [tuple(o) for o in out]
-    T_ws, ds = [], []
     for h, hand in enumerate(problem.hands):
         T_w = np.einsum("ij,bjk->bik", T_world_object, T_g[rows, h])  # (k, 4, 4)
+        if dc.method == "palm":
+            for k, i in enumerate(rows):
+                out[k].append(derive_hand_grasp(hand, T_w[k], q_g[i, h], dc))
+            continue
         _, link, p_o, n_o = _hand_contacts(problem, contacts, rows, h)
         R_wo, t_wo = T_world_object[:3, :3], T_world_object[:3, 3]
         p_w = p_o @ R_wo.T + t_wo  # (k, R, 3)
         n_w = n_o @ R_wo.T
-        T_ws.append(T_w)
-        ds.append(derive_contact_grasps(hand, T_w, q_g[rows, h], link, p_w, n_w, dc))
-    for h, (hand, T_w, d) in enumerate(zip(problem.hands, T_ws, ds, strict=True)):
+        d = derive_contact_grasps(hand, T_w, q_g[rows, h], link, p_w, n_w, dc)
         for k, i in enumerate(rows):
             out[k].append(
                 HandGrasp(
