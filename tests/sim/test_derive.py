@@ -118,6 +118,8 @@ def test_bad_shapes_and_settings(hand: HandModel) -> None:
         DeriveConfig(method="fingers")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="contact_damping"):
         DeriveConfig(contact_damping=0.0)
+    with pytest.raises(ConfigError, match="pregrasp_wrist_damping"):
+        DeriveConfig(pregrasp_wrist_damping=0.0)
 
 
 def test_torque_squeeze_scales_the_peak_and_clamps(hand: HandModel) -> None:
@@ -250,3 +252,95 @@ def test_clear_pregrasps_keeps_fingers_off_the_table(hand: HandModel) -> None:
     assert lowest(q) >= 0.002 - 1e-9
     (_,), keep_free = clear_pregrasps((hand,), (T,), (q_grasp,), (q_pre,), 0.001)
     assert keep_free[0] == 1.0
+
+
+WRIST = DeriveConfig(method="contact", pregrasp_wrist_damping=0.1)
+
+
+def test_palm_contact_backs_the_wrist_off_in_closed_form(hand: HandModel) -> None:
+    """A contact on the palm only (no joint moves it): the wrist step ``d`` minimises
+    ``|d - c n|^2 + lambda |d - d_0|^2``, i.e. ``d = (c n + lambda d_0) / (1 + lambda)`` with
+    ``d_0`` the palm rule's back-off; the joints keep the palm rule."""
+    B = 3
+    q = _grasp(hand, B, seed=3)
+    rng = np.random.default_rng(3)
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    R *= np.sign(np.linalg.det(R))
+    T = np.tile(np.eye(4), (B, 1, 1))
+    T[:, :3, :3] = R
+    T[:, :3, 3] = [0.2, 0.0, 0.5]
+    n_wrist = np.array([0.3, 0.9, -0.3]) / np.linalg.norm([0.3, 0.9, -0.3])
+    n_world = np.tile(R @ n_wrist, (B, 1, 1))
+    d = derive_contact_grasps(hand, T, q, np.zeros((B, 1), np.int64), T[:, None, :3, 3], n_world, WRIST)
+    lam, c = WRIST.pregrasp_wrist_damping, WRIST.contact_clearance_m
+    d0 = -WRIST.contact_backoff_m * np.asarray(hand.palm_normal_wrist, np.float64)
+    step = (c * n_wrist + lam * d0) / (1.0 + lam)  # wrist frame
+    assert np.allclose(d.T_world_wrist_pregrasp[:, :3, 3], T[:, :3, 3] + step @ R.T, atol=1e-9)
+    assert np.allclose(d.T_world_wrist_pregrasp[:, :3, :3], T[:, :3, :3])
+    for b in range(B):
+        assert np.allclose(d.q_pregrasp[b], derive_hand_grasp(hand, T[b], q[b], WRIST).q_pregrasp)
+
+
+def test_wrist_clears_a_contact_its_finger_cannot(hand: HandModel) -> None:
+    """Every joint at its lower limit and a fingertip contact whose normal asks the finger to
+    open further: the joints-only rule leaves the contact where it is (clamped), the
+    joints-and-wrist rule backs it off most of the clearance, inside the limits."""
+    B = 2
+    lo, hi = hand.lower.double().numpy(), hand.upper.double().numpy()
+    q = np.tile(lo, (B, 1))
+    tip = hand.fingertip_index[1]
+    offset = np.array([0.0, 0.005, 0.0])
+    p_w = _tip_point(hand, q, tip, offset)
+    J = contact_jacobians(
+        hand, torch.as_tensor(q), torch.full((B, 1), tip), torch.as_tensor(p_w[:, None])
+    ).numpy()[:, 0]  # (B, 3, J)
+    up = J @ (hi - lo > 0).astype(np.float64)  # (B, 3): where raising every joint moves it
+    n = -up / np.linalg.norm(up, axis=-1, keepdims=True)  # backing off needs lowering them
+    T = np.tile(np.eye(4), (B, 1, 1))
+    link, p_c, n_c = np.full((B, 1), tip), p_w[:, None], n[:, None]
+    moved = {}
+    for name, cfg in (("joints", CONTACT), ("wrist", WRIST)):
+        d = derive_contact_grasps(hand, T, q, link, p_c, n_c, cfg)
+        assert ((d.q_pregrasp >= lo - 1e-12) & (d.q_pregrasp <= hi + 1e-12)).all()
+        Tp = d.T_world_wrist_pregrasp
+        fk = hand.forward_kinematics(torch.as_tensor(d.q_pregrasp), torch.as_tensor(Tp), limits="ignore")
+        Tt = fk.T_world_link[:, tip].numpy()
+        p_pre = np.einsum("bij,j->bi", Tt[:, :3, :3], offset) + Tt[:, :3, 3]
+        moved[name] = np.einsum("bi,bi->b", p_pre - p_w, n)
+    assert (moved["wrist"] > 0.6 * WRIST.contact_clearance_m).all()
+    assert (moved["wrist"] > moved["joints"] + 0.005).all()
+
+
+def test_clearance_solve_is_near_the_bounded_least_squares_optimum(hand: HandModel) -> None:
+    """The batched active-set solve against scipy's bounded least squares (BVLS) on the same
+    objective: random contacts on random links, joints near their lower limits; the objective
+    it reaches is within 2 % of the optimum and its joints are inside the limits."""
+    from scipy.optimize import lsq_linear
+
+    from synmandex.sim.derive import _clearance_solve
+
+    rng = np.random.default_rng(0)
+    B, K, Jn = 12, 4, hand.num_joints
+    lo, hi = hand.lower.double().numpy(), hand.upper.double().numpy()
+    q = lo + (hi - lo) * rng.uniform(0, 1, (B, Jn)) ** 3
+    link = rng.integers(1, len(hand.link_names), (B, K))
+    T = hand.forward_kinematics(torch.as_tensor(q), None, limits="ignore").T_world_link.numpy()
+    p = T[np.arange(B)[:, None], link][..., :3, 3] + rng.normal(0, 0.005, (B, K, 3))
+    n = rng.normal(size=(B, K, 3))
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    jac = contact_jacobians(hand, torch.as_tensor(q), torch.as_tensor(link), torch.as_tensor(p)).numpy()
+    palm = np.asarray(hand.palm_normal_wrist, np.float64)
+    dq, d = _clearance_solve(jac, np.ones((B, K), bool), n, q, lo, hi, palm, WRIST)
+    assert ((q + dq >= lo - 1e-12) & (q + dq <= hi + 1e-12)).all()
+    A = np.concatenate([jac, np.broadcast_to(np.eye(3), (B, K, 3, 3))], axis=3).reshape(B, 3 * K, Jn + 3)
+    b = (WRIST.contact_clearance_m * n).reshape(B, 3 * K)
+    reg = np.concatenate([np.full(Jn, WRIST.contact_damping), np.full(3, WRIST.pregrasp_wrist_damping)])
+    prior = np.concatenate([np.zeros(Jn), -WRIST.contact_backoff_m * palm])
+    for i in range(B):
+        M = np.vstack([A[i], np.diag(np.sqrt(reg))])
+        y = np.concatenate([b[i], np.sqrt(reg) * prior])
+        free = np.full(3, np.inf)
+        bounds = (np.concatenate([lo - q[i], -free]), np.concatenate([hi - q[i], free]))
+        ref = lsq_linear(M, y, bounds=bounds, method="bvls").x
+        ours = np.concatenate([dq[i], d[i]])
+        assert np.sum((M @ ours - y) ** 2) <= 1.02 * np.sum((M @ ref - y) ** 2) + 1e-12, i

@@ -124,7 +124,9 @@ class GenerateConfig(Config):
     )
     sim: SimConfig = dataclasses.field(
         default_factory=lambda: SimConfig(
-            derive=DeriveConfig(method="contact", squeeze_rule="balanced", balanced_peak_rad=0.6)
+            derive=DeriveConfig(
+                method="contact", squeeze_rule="balanced", balanced_peak_rad=0.6, pregrasp_wrist_damping=0.1
+            )
         )
     )
     arm: ArmConfig | None = None

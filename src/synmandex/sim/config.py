@@ -98,9 +98,12 @@ class DeriveConfig(Config):
     balanced_peak_rad: float = 0.25
     balanced_mu: float = 0.5
     pregrasp_overlap_tol_m: float | None = 0.001
+    pregrasp_wrist_damping: float | None = None
 
     def __post_init__(self) -> None:
         require_non_negative("pregrasp_backoff_m", self.pregrasp_backoff_m)
+        if self.pregrasp_wrist_damping is not None:
+            require_positive("pregrasp_wrist_damping", self.pregrasp_wrist_damping)
         if self.pregrasp_overlap_tol_m is not None:
             require_non_negative("pregrasp_overlap_tol_m", self.pregrasp_overlap_tol_m)
         _require_literal("squeeze_rule", self.squeeze_rule, ("depth", "balanced"))

@@ -151,11 +151,67 @@ def derive_contact_grasps(
         rhs = np.einsum("bri,br->bi", A, (b * valid[..., None]).reshape(B, 3 * K))
         return np.linalg.solve(AtA, rhs[..., None])[..., 0]
 
-    q_pre_c = np.clip(q + solve(cfg.contact_clearance_m * n_w), lo, hi)
     q_sq_c = np.clip(q + solve(-cfg.contact_squeeze_m * n_w), lo, hi)
+    if cfg.pregrasp_wrist_damping is not None:
+        dq, d_w = _clearance_solve(jac, valid, n_w, q, lo, hi, np.asarray(palm, dtype=np.float64), cfg)
+        q_pre_c = q + dq
+        T_pre = T.copy()
+        T_pre[:, :3, 3] += np.einsum("bij,bj->bi", T[:, :3, :3], d_w)
+    else:
+        q_pre_c = np.clip(q + solve(cfg.contact_clearance_m * n_w), lo, hi)
     q_pre = np.where(moving[:, None], q_pre_c, q_pre)
     q_sq = np.where(moving[:, None], q_sq_c, q_sq)
     return ContactDerivation(T_pre, q_pre, q_sq)
+
+
+def _clearance_solve(
+    jac: np.ndarray,
+    valid: np.ndarray,
+    n_w: np.ndarray,
+    q: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    palm: np.ndarray,
+    cfg: DeriveConfig,
+    iterations: int = 4,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Joint steps (B, J) and wrist translation (B, 3, wrist frame) that back every contact
+    ``contact_clearance_m`` away from the object along its normal, within the joint limits.
+
+    Damped least squares over ``x = (dq, d)``: contact ``k`` moves by ``J_k dq + d``;
+    ``contact_damping`` weighs ``|dq|^2`` and ``pregrasp_wrist_damping`` weighs
+    ``|d - d_0|^2`` with ``d_0`` the palm rule's ``contact_backoff_m`` against the palm
+    normal (where the joints cannot clear a contact, the wrist does). A joint the solve
+    pushes past a limit is fixed at the limit and the rest solved again (``iterations``
+    rounds), so a finger already at its open stop hands its share to the others and the wrist.
+    """
+    B, K, _, J = jac.shape
+    lam_t = float(cfg.pregrasp_wrist_damping or 0.0)
+    palm_d0 = -cfg.contact_backoff_m * palm  # (3,) wrist frame
+    A = np.concatenate([jac, np.broadcast_to(np.eye(3), (B, K, 3, 3)) * valid[..., None, None]], axis=3)
+    A = A.reshape(B, 3 * K, J + 3)  # (B, 3K, J + 3)
+    b = (cfg.contact_clearance_m * n_w * valid[..., None]).reshape(B, 3 * K)  # (B, 3K)
+    reg = np.concatenate([np.full(J, cfg.contact_damping), np.full(3, lam_t)])  # (J + 3,)
+    prior = np.concatenate([np.zeros((B, J)), np.broadcast_to(palm_d0, (B, 3))], axis=1)  # (B, J + 3)
+    fixed = np.zeros((B, J + 3), dtype=bool)
+    x = prior.copy()
+    for _ in range(iterations):
+        free = ~fixed  # (B, J + 3)
+        Af = A * free[:, None, :]
+        rhs = b - np.einsum("bri,bi->br", A, np.where(fixed, x, 0.0))
+        M = np.einsum("bri,brj->bij", Af, Af) + np.eye(J + 3) * reg
+        M = M + np.eye(J + 3)[None] * fixed[:, None, :] * 1.0  # fixed variables: identity rows
+        v = np.einsum("bri,br->bi", Af, rhs) + reg * prior * free
+        sol = np.linalg.solve(M, v[..., None])[..., 0]
+        x = np.where(fixed, x, sol)
+        qn = q + x[:, :J]
+        over = (qn < lo - 1e-12) | (qn > hi + 1e-12)  # (B, J)
+        if not over.any():
+            break
+        x[:, :J] = np.clip(qn, lo, hi) - q
+        fixed[:, :J] |= over
+    x[:, :J] = np.clip(q + x[:, :J], lo, hi) - q
+    return x[:, :J], x[:, J:]
 
 
 def torque_squeeze(
