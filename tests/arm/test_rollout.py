@@ -21,6 +21,7 @@ from synmandex.arm.rollout import (
     load_rollouts,
     plan_rollouts,
     save_rollouts,
+    take_plan,
 )
 from synmandex.arm.scene import ArmScene, arm_scene_xml
 from synmandex.errors import ShapeError
@@ -204,6 +205,16 @@ def test_execute_rollouts_is_deterministic_for_any_worker_count(box: PreparedObj
     np.testing.assert_array_equal(both.q_arm_grasp[1][3:], plan.q_arm_grasp[1])
     assert torch.equal(both.ik_grasp.valid, torch.cat([plan.ik_grasp.valid] * 2))
     assert torch.equal(both.ik_grasp.arms[0].q_hand[:3], plan.ik_grasp.arms[0].q_hand)
+    # rows taken from a joined plan, in any order (how re-planned rows replace failed ones)
+    some = take_plan(both, [5, 0, 4])
+    assert some.label == ("wrist_unreachable", None, None)
+    np.testing.assert_array_equal(some.q_arm_pre[0], both.q_arm_pre[0][[5, 0, 4]])
+    np.testing.assert_array_equal(some.T_world_object, both.T_world_object[[5, 0, 4]])
+    assert some.unreachable == tuple(both.unreachable[i] for i in (5, 0, 4))
+    assert torch.equal(some.ik_grasp.valid, both.ik_grasp.valid[[5, 0, 4]])
+    assert all(_same(execute_rollout(scene, some, k, cfg), one[b]) for k, b in ((1, 0), (2, 1)))
+    with pytest.raises(ShapeError, match="take_plan"):
+        take_plan(both, [6])
 
 
 def test_rollout_worker_side_imports_no_torch() -> None:

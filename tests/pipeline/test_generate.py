@@ -67,7 +67,8 @@ def test_config_validates_and_round_trips() -> None:
     assert cfg.hand_names == ("xhand_right",)
     assert GenerateConfig().hand_names == ("xhand_right", "xhand_left")
     assert cfg.arm_config.layout.name == "right"
-    for bad in ({"mode": "both"}, {"prior": "mano"}, {"seeds": 0}, {"placement_yaws": 0}):
+    bads = ({"mode": "both"}, {"prior": "mano"}, {"seeds": 0}, {"placement_yaws": 0}, {"heading_retries": -1})
+    for bad in bads:
         with pytest.raises(ConfigError):
             dataclasses.replace(cfg, **bad)  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="layout"):

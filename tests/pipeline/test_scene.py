@@ -13,7 +13,7 @@ from synmandex.arm.robot import build_arms
 from synmandex.errors import ConfigError
 from synmandex.pipeline import scene
 from synmandex.pipeline.config import GenerateConfig, ProposalConfig
-from synmandex.pipeline.funnel import placement_yaws
+from synmandex.pipeline.funnel import placement_yaws, ranked_yaws
 
 LAYOUT = default_layout("right")
 ARMS = build_arms(LAYOUT)
@@ -114,6 +114,11 @@ def test_placement_yaws_is_the_best_heading_score() -> None:
     yaws = 2 * np.pi * np.arange(8) / 8
     per = scene.heading_scores(ARMS, [0], _T_world_object(), T, yaws)
     np.testing.assert_array_equal(placement_yaws(ARMS, [0], _T_world_object(), T, 8), yaws[per.argmax(1)])
+    ranked = ranked_yaws(ARMS, [0], _T_world_object(), T, 8)  # (6, 8) best first
+    np.testing.assert_array_equal(ranked[:, 0], yaws[per.argmax(1)])
+    np.testing.assert_array_equal(np.sort(ranked, axis=1), np.tile(yaws, (6, 1)))
+    order = np.rint(ranked / (2 * np.pi / 8)).astype(int) % 8
+    assert (np.diff(np.take_along_axis(per, order, axis=1), axis=1) <= 0).all()
 
 
 def test_pairs_are_scored_at_one_heading() -> None:

@@ -486,6 +486,32 @@ def concat_plans(plans: Sequence[RolloutPlan]) -> RolloutPlan:
     )
 
 
+def take_plan(plan: RolloutPlan, idx: np.ndarray | Sequence[int]) -> RolloutPlan:
+    """The rollouts ``idx`` (K,) of ``plan``, in that order (e.g. to merge re-planned rows with
+    :func:`concat_plans`)."""
+    ix = np.asarray(idx, dtype=np.int64)
+    if ix.ndim != 1 or (ix.size and (ix.min() < 0 or ix.max() >= plan.n)):
+        raise ShapeError(f"take_plan needs indices in [0, {plan.n}), got {ix.tolist()}")
+
+    def take(key: str) -> tuple[np.ndarray, ...]:
+        return tuple(a[ix] for a in getattr(plan, key))
+
+    unreachable = plan.unreachable or ("",) * plan.n
+    return RolloutPlan(
+        take("q_arm_pre"),
+        take("q_arm_grasp"),
+        take("q_arm_lift"),
+        take("q_hand_open"),
+        take("q_hand_grasp"),
+        take("q_hand_squeeze"),
+        plan.T_world_object[ix],
+        tuple(plan.label[i] for i in ix),
+        _rows_ik(plan.ik_grasp, torch.as_tensor(ix)),
+        plan.seconds,
+        tuple(unreachable[i] for i in ix),
+    )
+
+
 def _repeat_scene(scene: SceneGeometry, n: int) -> SceneGeometry:
     if scene.T_world_object is None or scene.T_world_object.ndim != 3:
         return scene

@@ -78,8 +78,10 @@ class GenerateConfig(Config):
     gates (penetration, contact, FC), the floating-hand six-direction validation
     (``stable``), arm IK and the 36-DoF lift rollout. Before IK each candidate's object
     heading on the table is the best of ``placement_yaws`` headings for the arms (1: keep
-    the object's default heading). The default grasp settings keep the palm and the
-    proximal phalanges ``table_margin_m`` = 12 mm above the table, beyond the arm IK's 10 mm
+    the object's default heading); a candidate whose arm plan fails at it (unreachable,
+    approach or arm collision) is planned again at the next ``heading_retries`` best
+    headings, and the first that plans cleanly is kept. The default grasp settings keep the
+    palm and the proximal phalanges ``table_margin_m`` = 12 mm above the table, beyond the arm IK's 10 mm
     collision margin for the arm, and the fingertip-carrying distal phalanges
     ``table_margin_tip_m`` = 1 mm, so that fingertips can pinch the sides of thin and low
     objects (a phone, a hammer or a flute lying flat), with the table term ten times the grasp
@@ -112,6 +114,7 @@ class GenerateConfig(Config):
     seed: int = 0
     table: bool = True
     placement_yaws: int = 12
+    heading_retries: int = 2
     arm_pregrasp: Literal["auto", "contact", "open"] = "auto"
     arm_squeeze: Literal["derived", "closing"] = "derived"
     arm_mounts: bool = True
@@ -142,6 +145,8 @@ class GenerateConfig(Config):
             raise ConfigError(f"arm_pregrasp must be 'auto', 'contact' or 'open', got {self.arm_pregrasp!r}")
         if self.arm_squeeze not in ("derived", "closing"):
             raise ConfigError(f"arm_squeeze must be 'derived' or 'closing', got {self.arm_squeeze!r}")
+        if not (isinstance(self.heading_retries, int) and self.heading_retries >= 0):
+            raise ConfigError(f"heading_retries must be an integer >= 0, got {self.heading_retries!r}")
         if not (isinstance(self.placement_yaws, int) and self.placement_yaws >= 1):
             raise ConfigError(f"placement_yaws must be an integer >= 1, got {self.placement_yaws!r}")
         if not (isinstance(self.seeds, int) and self.seeds >= 1):

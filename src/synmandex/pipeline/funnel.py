@@ -628,9 +628,22 @@ def placement_yaws(
         arms: the layout's :class:`~synmandex.arm.robot.ArmHand` list; ``order[k]`` is the
             hand index of arm k in ``T_object_wrist (N, H, 4, 4)``.
     """
+    return ranked_yaws(arms, order, T_world_object, T_object_wrist, n_yaws)[:, 0]
+
+
+def ranked_yaws(
+    arms: Sequence[Any],
+    order: Sequence[int],
+    T_world_object: np.ndarray,
+    T_object_wrist: np.ndarray,
+    n_yaws: int,
+) -> np.ndarray:
+    """Every candidate's ``n_yaws`` headings from best to worst: (N, n_yaws) yaws in [0, 2 pi)
+    (scores and ties as :func:`placement_yaws`, whose heading is column 0)."""
     yaws = 2 * np.pi * np.arange(n_yaws) / n_yaws
     score = scene.heading_scores(arms, order, T_world_object, T_object_wrist, yaws)  # (N, K)
-    return np.asarray(yaws[np.argmax(score, axis=1)], dtype=np.float64)
+    rank = np.argsort(-score, axis=1, kind="stable")  # (N, K) best first, ties: smaller yaw
+    return np.asarray(yaws[rank], dtype=np.float64)
 
 
 def _arm(
@@ -657,7 +670,7 @@ def _arm(
     direction (docs/generate.md).
     """
     from synmandex.arm.robot import build_arms
-    from synmandex.arm.rollout import plan_rollouts
+    from synmandex.arm.rollout import concat_plans, plan_rollouts, take_plan
 
     acfg = cfg.arm_config
     arms = build_arms(acfg.layout)
@@ -667,25 +680,42 @@ def _arm(
     if live.size == 0:
         return [], 0.0, 0.0
     t0 = time.perf_counter()
-    yaw = np.zeros(live.size)
+    yaws = np.zeros((live.size, 1))
     if cfg.placement_yaws > 1:
-        yaw = placement_yaws(arms, order, T_world_object, T_g[live], cfg.placement_yaws)
-    c.yaw[live] = yaw
-    T_wo = yaw_about_object(T_world_object, yaw)  # (k, 4, 4)
-    T_w = [np.einsum("bij,bjk->bik", T_wo, T_g[live, k]) for k in order]
-    q_h = [q_g[live, k] for k in order]
+        yaws = ranked_yaws(arms, order, T_world_object, T_g[live], cfg.placement_yaws)
     contact = cfg.arm_pregrasp == "contact" or (cfg.arm_pregrasp == "auto" and len(hands) == 2)
     table = table_plane(T_world_object, acfg.layout.table_height) if cfg.table else None
     q_clear = arm_pregrasps(hands, T_g[live], q_g[live], q_pre[live], table, cfg.sim.derive)
-    q_derived = [q_clear[:, k] for k in order]
-    q_app = q_derived if contact else None
-    # one hand, "auto": open, else (an open finger would brush the table) the derived joints
-    q_fall = q_derived if cfg.arm_pregrasp == "auto" and not contact else None
-    q_press = [q_sq[live, k] for k in order] if cfg.arm_squeeze == "derived" else None
-    plan = plan_rollouts(
-        arms, T_w, q_h, T_wo, obj.sdf, acfg, gen,
-        q_hand_pre=q_app, q_hand_squeeze=q_press, q_hand_pre_fallback=q_fall,
-    )  # fmt: skip
+
+    def plan_at(rows: np.ndarray, yaw: np.ndarray) -> RolloutPlan:
+        """The plan of candidates ``live[rows]`` with the object turned to ``yaw`` (k,)."""
+        T_wo = yaw_about_object(T_world_object, yaw)  # (k, 4, 4)
+        T_w = [np.einsum("bij,bjk->bik", T_wo, T_g[live[rows], k]) for k in order]
+        q_derived = [q_clear[rows, k] for k in order]
+        # one hand, "auto": open, else (an open finger would brush the table) the derived joints
+        q_fall = q_derived if cfg.arm_pregrasp == "auto" and not contact else None
+        q_press = [q_sq[live[rows], k] for k in order] if cfg.arm_squeeze == "derived" else None
+        return plan_rollouts(
+            arms, T_w, [q_g[live[rows], k] for k in order], T_wo, obj.sdf, acfg, gen,
+            q_hand_pre=q_derived if contact else None, q_hand_squeeze=q_press, q_hand_pre_fallback=q_fall,
+        )  # fmt: skip
+
+    everyone = np.arange(live.size)
+    plan, chosen = plan_at(everyone, yaws[:, 0]), yaws[:, 0].copy()
+    # a kinematic failure at the best heading tries the next ones (cfg.heading_retries)
+    for rank in range(1, min(cfg.heading_retries + 1, yaws.shape[1])):
+        again = np.flatnonzero(np.array([lab is not None for lab in plan.label]))
+        if again.size == 0:
+            break
+        retry = plan_at(again, yaws[again, rank])
+        won = np.array([lab is None for lab in retry.label])
+        if not won.any():
+            continue
+        pick = everyone.copy()
+        pick[again[won]] = plan.n + np.flatnonzero(won)
+        plan = take_plan(concat_plans([plan, retry]), pick)
+        chosen[again[won]] = yaws[again[won], rank]
+    c.yaw[live] = chosen
     ik = plan.ik_grasp
     pos = torch.stack([a.wrist_pos_err_m for a in ik.arms]).amax(0).double().numpy()
     rot = torch.stack([a.wrist_rot_err_deg for a in ik.arms]).amax(0).double().numpy()
