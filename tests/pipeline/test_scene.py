@@ -13,7 +13,7 @@ from synmandex.arm.robot import build_arms
 from synmandex.errors import ConfigError
 from synmandex.pipeline import scene
 from synmandex.pipeline.config import GenerateConfig, ProposalConfig
-from synmandex.pipeline.funnel import placement_yaws, ranked_yaws
+from synmandex.pipeline.funnel import ranked_yaws
 
 LAYOUT = default_layout("right")
 ARMS = build_arms(LAYOUT)
@@ -103,7 +103,7 @@ def test_reach_matches_the_closed_form_ik() -> None:
     np.testing.assert_allclose(s.reach, per.max(1))
 
 
-def test_placement_yaws_is_the_best_heading_score() -> None:
+def test_ranked_yaws_order_the_heading_scores() -> None:
     rng = np.random.default_rng(0)
     T = np.stack(
         [
@@ -113,7 +113,6 @@ def test_placement_yaws_is_the_best_heading_score() -> None:
     )[:, None]
     yaws = 2 * np.pi * np.arange(8) / 8
     per = scene.heading_scores(ARMS, [0], _T_world_object(), T, yaws)
-    np.testing.assert_array_equal(placement_yaws(ARMS, [0], _T_world_object(), T, 8), yaws[per.argmax(1)])
     ranked = ranked_yaws(ARMS, [0], _T_world_object(), T, 8)  # (6, 8) best first
     np.testing.assert_array_equal(ranked[:, 0], yaws[per.argmax(1)])
     np.testing.assert_array_equal(np.sort(ranked, axis=1), np.tile(yaws, (6, 1)))

@@ -12,8 +12,8 @@
    penetration, contact, FC;
 4. **stable**: the floating-hand MuJoCo six-direction validation;
 5. **ik_valid**: the object's heading on the table chosen per candidate for the arms
-   (:func:`placement_yaws`), GeoRT-IK of the arms and collision-checked approach and lift
-   paths;
+   (:func:`ranked_yaws`; the next best where the plan fails), GeoRT-IK of the arms and
+   collision-checked approach and lift paths;
 6. **lift_admitted**: the 36-DoF grasp-and-lift rollout lifts the object 0.1 m and holds it.
 
 A candidate stops at the first gate it fails; ``first_failed`` and ``reason`` say which and
@@ -608,29 +608,6 @@ def _stable(
     return q_pre, q_sq, time.perf_counter() - t0
 
 
-def placement_yaws(
-    arms: Sequence[Any],
-    order: Sequence[int],
-    T_world_object: np.ndarray,
-    T_object_wrist: np.ndarray,
-    n_yaws: int,
-) -> np.ndarray:
-    """The object heading per candidate that suits the arms best: (N,) yaw in [0, 2 pi).
-
-    Each of ``n_yaws`` headings about the table normal is scored per candidate: 10 for every
-    arm whose wrist pose has a closed-form UR5e solution inside the joint limits, plus the
-    cosine between the wrist's +z axis (from the fingers back to the wrist, along the
-    forearm) and the direction to that arm's shoulder. The best heading wins (ties: the
-    smallest yaw). Only the object's heading on the table changes; the grasp relative to
-    the object does not.
-
-    Args:
-        arms: the layout's :class:`~synmandex.arm.robot.ArmHand` list; ``order[k]`` is the
-            hand index of arm k in ``T_object_wrist (N, H, 4, 4)``.
-    """
-    return ranked_yaws(arms, order, T_world_object, T_object_wrist, n_yaws)[:, 0]
-
-
 def ranked_yaws(
     arms: Sequence[Any],
     order: Sequence[int],
@@ -638,8 +615,21 @@ def ranked_yaws(
     T_object_wrist: np.ndarray,
     n_yaws: int,
 ) -> np.ndarray:
-    """Every candidate's ``n_yaws`` headings from best to worst: (N, n_yaws) yaws in [0, 2 pi)
-    (scores and ties as :func:`placement_yaws`, whose heading is column 0)."""
+    """Every candidate's ``n_yaws`` object headings, best for the arms first: (N, n_yaws) yaws
+    in [0, 2 pi).
+
+    Each heading about the table normal is scored per candidate: 10 for every arm whose
+    wrist pose has a closed-form UR5e solution inside the joint limits, plus the cosine
+    between the wrist's +z axis (from the fingers back to the wrist, along the forearm) and
+    the direction to that arm's shoulder (ties: the smaller yaw first). Column 0 is the
+    heading the arms plan at first; a candidate whose plan fails there tries the next
+    (``GenerateConfig.heading_retries``). Only the object's heading on the table changes; the
+    grasp relative to the object does not.
+
+    Args:
+        arms: the layout's :class:`~synmandex.arm.robot.ArmHand` list; ``order[k]`` is the
+            hand index of arm k in ``T_object_wrist (N, H, 4, 4)``.
+    """
     yaws = 2 * np.pi * np.arange(n_yaws) / n_yaws
     score = scene.heading_scores(arms, order, T_world_object, T_object_wrist, yaws)  # (N, K)
     rank = np.argsort(-score, axis=1, kind="stable")  # (N, K) best first, ties: smaller yaw
