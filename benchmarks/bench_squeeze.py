@@ -89,7 +89,7 @@ def run(
             sim = SimConfig.preset(preset)
             for rule in rules:
                 cfg = dataclasses.replace(
-                    gen_cfg, sim=dataclasses.replace(sim, derive=rule_config(rule, sim.derive))
+                    gen_cfg, sim=dataclasses.replace(sim, derive=rule_config(rule, gen_cfg.sim.derive))
                 )
                 grasps = derived_hand_grasps(
                     problem, e.T_world_object, e.T_object_wrist_grasp, e.q_grasp, contacts, rows, cfg

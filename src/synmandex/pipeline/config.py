@@ -92,12 +92,13 @@ class GenerateConfig(Config):
     clearance the grasp chose. The floating-hand check
     approaches and squeezes with configurations derived from each grasp's contacts
     (``sim.derive.method = "contact"``, :mod:`synmandex.sim.derive`); with ``arm_pregrasp``
-    ``"contact"`` the arms approach with those pre-grasp joints too, ``"open"`` with the hands
-    open, ``"auto"`` (default) contact for two hands and open for one (measured: two hands on
-    mug, box, bottle, apple 19 -> 37 of 192 admitted with contact, one hand 88 -> 67: the
-    partly closed hand slips more often when it closes alone; docs/generate.md), the one hand
-    falling back to the contact-derived joints where the open hand's approach is not clear
-    (its fingers would reach into the table at the grasp's wrist pose).
+    ``"contact"`` (default) the arms approach with those pre-grasp joints too, ``"open"`` with
+    the hands open, ``"auto"`` contact for two hands and open for one, the one hand falling
+    back to the contact-derived joints where the open hand's approach is not clear (its
+    fingers would reach into the table at the grasp's wrist pose). Measured on the 25-class
+    subset, 16 candidates each, one hand: ``"contact"`` and ``"auto"`` both admit 193 of 400
+    (human prior), but ``"contact"`` leaves 2 classes with none instead of 4
+    (docs/generate.md).
     With ``arm_mounts`` the grasp optimiser also keeps the arm links that move with each
     wrist (:meth:`~synmandex.arm.robot.ArmHand.mount_capsules`) out of the object, above the
     table and clear of the other hand, so that two arms fit beside each other (docs/generate.md).
@@ -114,8 +115,8 @@ class GenerateConfig(Config):
     seed: int = 0
     table: bool = True
     placement_yaws: int = 12
-    heading_retries: int = 2
-    arm_pregrasp: Literal["auto", "contact", "open"] = "auto"
+    heading_retries: int = 5
+    arm_pregrasp: Literal["auto", "contact", "open"] = "contact"
     arm_squeeze: Literal["derived", "closing"] = "derived"
     arm_mounts: bool = True
     proposals: ProposalConfig = dataclasses.field(default_factory=ProposalConfig)
