@@ -81,8 +81,8 @@ class GenerateConfig(Config):
     the object's default heading); a candidate whose arm plan fails at it (unreachable,
     approach or arm collision) is planned again at the next ``heading_retries`` best
     headings, and the first that plans cleanly is kept. The default grasp settings keep the
-    palm and the proximal phalanges ``table_margin_m`` = 12 mm above the table, beyond the arm IK's 10 mm
-    collision margin for the arm, and the fingertip-carrying distal phalanges
+    palm and the proximal phalanges ``table_margin_m`` = 12 mm above the table, beyond the
+    arm IK's 10 mm collision margin for the arm, and the fingertip-carrying distal phalanges
     ``table_margin_tip_m`` = 1 mm, so that fingertips can pinch the sides of thin and low
     objects (a phone, a hammer or a flute lying flat), with the table term ten times the grasp
     stage's default weight (``w_table`` 3000: at 300 the optimiser traded fingers 6-16 mm

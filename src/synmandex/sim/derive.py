@@ -199,8 +199,8 @@ def _clearance_solve(
         free = ~fixed  # (B, J + 3)
         Af = A * free[:, None, :]
         rhs = b - np.einsum("bri,bi->br", A, np.where(fixed, x, 0.0))
-        M = np.einsum("bri,brj->bij", Af, Af) + np.eye(J + 3) * reg
-        M = M + np.eye(J + 3)[None] * fixed[:, None, :] * 1.0  # fixed variables: identity rows
+        # fixed variables get identity rows (their columns of Af are zero, so sol is 0 there)
+        M = np.einsum("bri,brj->bij", Af, Af) + np.eye(J + 3) * (reg + fixed[:, None, :])
         v = np.einsum("bri,br->bi", Af, rhs) + reg * prior * free
         sol = np.linalg.solve(M, v[..., None])[..., 0]
         x = np.where(fixed, x, sol)
