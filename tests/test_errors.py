@@ -31,6 +31,7 @@ def test_check_choice() -> None:
         (errors.DescriptionError, ValueError),
         (errors.MeshError, ValueError),
         (errors.DatasetError, ValueError),
+        (errors.CacheEntryError, ValueError),
         (errors.SimulationError, RuntimeError),
         (errors.ServiceError, ConnectionError),
         (errors.ReplyFormatError, ValueError),

@@ -4,7 +4,7 @@ A stage is a subpackage of ``synmandex`` (``hands``, ``arm``, ``sim``, ``kernels
 ...). Inside a stage anything goes; across stages only public names of public modules:
 ``from synmandex.sim.evaluate import worker_pool``, not ``_pool``, and not
 ``synmandex.hands._numba_kernels``. The package's own top-level modules (``_io``,
-``_optional``, ``errors``, ``config``) are foundations every stage may import.
+``_optional``, ``errors``, ``config``, ``cache``) are foundations every stage may import.
 """
 
 from __future__ import annotations

@@ -70,6 +70,11 @@ class DatasetCorruptError(DatasetError):
         super().__init__(message)
 
 
+class CacheEntryError(SynmandexError, ValueError):
+    """An on-disk cache entry cannot be read (truncated, another format, another layout); the
+    cache treats it as a miss and writes it again."""
+
+
 class SimulationError(SynmandexError, RuntimeError):
     """A simulation could not be built or became unstable."""
 
