@@ -150,6 +150,12 @@ def test_cache_root_follows_the_environment(monkeypatch: pytest.MonkeyPatch, tmp
     assert entry_path(tmp_path, "abcdef") == tmp_path / "ab" / "abcdef.npz"
 
 
+def test_the_test_session_caches_in_a_fresh_temporary_folder() -> None:
+    root = cache_root()
+    assert root.name.startswith("synmandex-cache-")
+    assert not root.is_relative_to(Path.home() / ".cache")
+
+
 def _arrays() -> dict[str, np.ndarray]:
     g = np.random.default_rng(0)
     return {
