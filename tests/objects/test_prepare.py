@@ -10,6 +10,7 @@ import pytest
 import torch
 import trimesh
 
+from identical import assert_identical  # tests/identical.py
 from synmandex.errors import AssetNotFoundError, MeshError, UnknownNameError
 from synmandex.objects import (
     FunctionalMetadata,
@@ -34,6 +35,9 @@ def test_prepare_round_trips_through_the_cache(tmp_path: Path, fast_config: Obje
     b = prepare("mug/3", fast_config, cache_dir=tmp_path)
     assert b.cache_hit
     assert b.key == a.key
+    # the warm object is the cold one to the bit; so is one prepared without the cache
+    assert_identical(a, b, skip={"cache_hit"})
+    assert_identical(prepare("mug/3", fast_config, use_cache=False), b, skip={"cache_hit", "seconds"})
     np.testing.assert_array_equal(a.mesh.vertices, b.mesh.vertices)
     torch.testing.assert_close(a.sdf.values, b.sdf.values)
     torch.testing.assert_close(a.surface_normals, b.surface_normals)

@@ -16,8 +16,9 @@ import numpy as np
 import torch
 import trimesh
 
-from synmandex.errors import MeshError
-from synmandex.objects.cache import cache_root, content_key, entry_path, read_entry, write_atomic
+from synmandex.cache import entry_path, load_or_compute
+from synmandex.errors import CacheEntryError, MeshError
+from synmandex.objects.cache import cache_root, content_key
 from synmandex.objects.config import ObjectPrepConfig
 from synmandex.objects.convex import ConvexPart, convex_decomposition
 from synmandex.objects.loading import MeshReport
@@ -150,16 +151,33 @@ def prepare_mesh(
         raise MeshError(f"{name}: preparation needs a watertight mesh; load it with load_mesh() to repair it")
     density = config.density_kg_m3 or density_kg_m3 or DEFAULT_DENSITY_KG_M3
     report = report or MeshReport(source=name, n_vertices=len(mesh.vertices), n_faces=len(mesh.faces))
-    settings = json.dumps({"config": config.to_dict(), "density": density}, sort_keys=True)
-    key = content_key(mesh.vertices, mesh.faces, settings)
-    path = entry_path(cache_root(cache_dir), key)
-    if use_cache:
-        arrays = read_entry(path)
-        if arrays is not None:
-            try:
-                return _from_arrays(arrays, name, metadata, report, key)
-            except (KeyError, ValueError, IndexError):
-                pass  # an entry of another layout: recompute and overwrite
+    key = content_key(mesh.vertices, mesh.faces, config, density)
+
+    def compute() -> PreparedObject:
+        return _compute(mesh, name, config, metadata, report, density, key)
+
+    if not use_cache:
+        return compute()
+
+    def decode(arrays: dict[str, np.ndarray]) -> PreparedObject:
+        try:
+            return _from_arrays(arrays, name, metadata, report, key)
+        except (KeyError, ValueError, IndexError) as exc:
+            raise CacheEntryError(f"prepared object {name}: a cache entry of another layout: {exc}") from exc
+
+    return load_or_compute(entry_path(cache_root(cache_dir), key), compute, _to_arrays, decode).value
+
+
+def _compute(
+    mesh: trimesh.Trimesh,
+    name: str,
+    config: ObjectPrepConfig,
+    metadata: FunctionalMetadata | None,
+    report: MeshReport,
+    density: float,
+    key: str,
+) -> PreparedObject:
+    """What :func:`prepare_mesh` caches: every part of the object, computed."""
     t0 = time.perf_counter()
     mesh = mesh.copy()
     mass = mass_properties(mesh, density)
@@ -176,7 +194,7 @@ def prepare_mesh(
         report = dataclasses.replace(report, repairs=report.repairs + decomposition.notes)
     if pose_note:
         report = dataclasses.replace(report, notes=(*report.notes, pose_note))
-    obj = PreparedObject(
+    return PreparedObject(
         name=name,
         mesh=mesh,
         sdf=grid,
@@ -193,9 +211,6 @@ def prepare_mesh(
         cache_hit=False,
         seconds=seconds,
     )
-    if use_cache:
-        write_atomic(path, _to_arrays(obj))
-    return obj
 
 
 def resting_poses(
