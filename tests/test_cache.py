@@ -20,6 +20,7 @@ from synmandex.cache import (
     cache_root,
     entry_path,
     load_or_compute,
+    load_or_compute_array,
     read_json,
     read_npz,
     write_json,
@@ -286,3 +287,18 @@ def test_json_entries_round_trip_and_corrupt_ones_raise(tmp_path: Path) -> None:
         path.write_bytes(text)
         with pytest.raises(CacheEntryError, match=re.escape(str(path))):
             read_json(path)
+
+
+def test_one_array_entries_of_another_shape_or_dtype_are_misses(tmp_path: Path) -> None:
+    path = tmp_path / "mask.npz"
+    mask = np.array([True, False, True])
+    got = load_or_compute_array(path, lambda: mask, (3,), np.bool_)
+    assert not got.hit
+    assert load_or_compute_array(path, lambda: mask, (3,), np.bool_).hit
+    again = load_or_compute_array(path, lambda: mask[:2], (2,), np.bool_)  # another shape
+    assert not again.hit
+    write_npz(path, {"value": np.ones(2)})
+    assert not load_or_compute_array(path, lambda: mask[:2], (2,), np.bool_).hit  # another dtype
+    warm = load_or_compute_array(path, lambda: mask[:2], (2,), np.bool_)
+    assert warm.hit
+    assert warm.value.tobytes() == mask[:2].tobytes()

@@ -18,7 +18,8 @@ Entries are written atomically (:mod:`synmandex._io`: a temporary file in the sa
 then ``os.replace``), so a reader never sees a half-written file. :func:`read_npz` and
 :func:`read_json` give ``None`` for a missing entry and raise
 :class:`~synmandex.errors.CacheEntryError` for one that cannot be read;
-:func:`load_or_compute` treats that as a miss and writes the entry again.
+:func:`load_or_compute` (and :func:`load_or_compute_array` for one array) treats that as a
+miss and writes the entry again.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ __all__ = [
     "cache_root",
     "entry_path",
     "load_or_compute",
+    "load_or_compute_array",
     "read_json",
     "read_npz",
     "write_json",
@@ -249,3 +251,23 @@ def load_or_compute(
         if write_errors == "raise":
             raise
     return Cached(value, False)
+
+
+def load_or_compute_array(
+    path: str | Path,
+    compute: Callable[[], np.ndarray],
+    shape: tuple[int, ...],
+    dtype: type | np.dtype[Any],
+    write_errors: Literal["raise", "ignore"] = "raise",
+) -> Cached[np.ndarray]:
+    """:func:`load_or_compute` of one array, stored as ``"value"``: an entry whose array has
+    another shape or dtype than ``shape`` and ``dtype`` is a miss."""
+
+    def decode(arrays: dict[str, np.ndarray]) -> np.ndarray:
+        value = arrays.get("value")
+        if value is None or value.shape != shape or value.dtype != np.dtype(dtype):
+            got = None if value is None else f"{value.dtype}{value.shape}"
+            raise CacheEntryError(f"{path}: expected one array 'value' {np.dtype(dtype)}{shape}, got {got}")
+        return value
+
+    return load_or_compute(path, compute, lambda value: {"value": value}, decode, write_errors)

@@ -13,11 +13,9 @@ evaluates the kinematics as given (for optimisers that penalise limits themselve
 
 from __future__ import annotations
 
-import contextlib
 import copy
 import dataclasses
 import math
-import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal, NamedTuple
@@ -25,6 +23,7 @@ from typing import TYPE_CHECKING, Literal, NamedTuple
 import numpy as np
 import torch
 
+from synmandex.cache import cache_key, cache_root, entry_path, load_or_compute_array
 from synmandex.config import Config
 from synmandex.errors import ConfigError, DescriptionError, ShapeError, SynmandexError
 from synmandex.hands import collision as col
@@ -453,43 +452,22 @@ class HandModel:
         ci: np.ndarray,
         cj: np.ndarray,
     ) -> np.ndarray:
-        """:meth:`_pairs_that_come_close`, kept on disk under ``$SYNMANDEX_CACHE/hands`` (else
-        ``~/.cache/synmandex/hands``) keyed by every input, so a hand is searched once per
-        machine, not at every build. An unwritable cache only costs the search."""
-        import hashlib
-
-        from synmandex._io import atomic_write
-
-        h = hashlib.sha256(f"{PAIR_CACHE_VERSION}:{self.config.seed}:{self.config.pair_samples}".encode())
-        h.update(f":{self.config.pair_margin!r}".encode())
-        items: list[object] = [cap_link, a, b, r, ci, cj, self.lower, self.upper, self.q_open, *kin]
-        while items:
-            arr = items.pop(0)
-            if isinstance(arr, list | tuple):
-                items[:0] = list(arr)
-                continue
-            if arr is None:  # np.asarray(None).tobytes() is an object address: not a stable key
-                h.update(b"None")
-                continue
-            x = arr.detach().cpu().numpy() if isinstance(arr, torch.Tensor) else np.asarray(arr)
-            h.update(str(x.dtype).encode() + str(x.shape).encode())
-            h.update(np.ascontiguousarray(x).tobytes())
-        env = os.environ.get("SYNMANDEX_CACHE")
-        path = (
-            (Path(env) if env else Path.home() / ".cache" / "synmandex")
-            / "hands"
-            / f"{h.hexdigest()[:32]}.npy"
-        )
-        try:
-            mask = np.load(path)
-            if mask.shape == (len(ci),) and mask.dtype == bool:
-                return np.asarray(mask)
-        except (OSError, ValueError):
-            pass
-        mask = self._pairs_that_come_close(kin, cap_link, a, b, r, ci, cj)
-        with contextlib.suppress(OSError):
-            atomic_write(path, lambda p: np.save(p, mask))
-        return mask
+        """:meth:`_pairs_that_come_close`, kept on disk (:mod:`synmandex.cache`, under
+        ``$SYNMANDEX_CACHE/hands``, else ``~/.cache/synmandex/hands``) keyed by every input, so a
+        hand is searched once per machine, not at every build. An unwritable cache only costs
+        the search."""
+        cfg = self.config
+        key = cache_key(
+            cfg.seed, cfg.pair_samples, cfg.pair_margin, cap_link, a, b, r, ci, cj,
+            self.lower, self.upper, self.q_open, kin, version=PAIR_CACHE_VERSION,
+        )  # fmt: skip
+        return load_or_compute_array(
+            entry_path(cache_root() / "hands", key),
+            lambda: self._pairs_that_come_close(kin, cap_link, a, b, r, ci, cj),
+            (len(ci),),
+            np.bool_,
+            write_errors="ignore",
+        ).value
 
     def _pairs_that_come_close(
         self,
