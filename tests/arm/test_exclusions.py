@@ -4,18 +4,20 @@ MuJoCo geoms are the capsules of that bound, and the rollouts are unchanged by l
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 import torch
 
-from synmandex.arm import ArmConfig, RolloutConfig, build_arms
+from synmandex.arm import ArmConfig, RolloutConfig, build_arms, exclusions
 from synmandex.arm.exclusions import CLEARANCE_M, PAD_RAD, apart_link_pairs, min_pair_distances
 from synmandex.arm.handmade import box_side_grasps, table_pose
 from synmandex.arm.rollout import execute_rollout, plan_rollouts
 from synmandex.arm.scene import ArmScene, arm_scene_xml
 from synmandex.arm.simulate import ARM_HIT, HELD, TABLE_HIT
+from synmandex.cache import read_npz
 from synmandex.errors import ConfigError
 from synmandex.hands import get_hand
 from synmandex.hands.collision import Capsules, capsule_capsule_distance
@@ -65,6 +67,33 @@ def test_apart_pairs_never_touch_over_the_widened_joint_ranges(name: str) -> Non
     kept = [p for p in hand.self_collision_pairs if p not in apart]
     touching = [p for p in kept if float(_link_distance(hand, caps, *p).min()) <= 0]
     assert (f"{side}_hand_link", f"{side}_hand_thumb_rota_link2") in touching
+
+
+def test_apart_pairs_are_cached_on_disk_to_the_bit(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A second process (here: the memory cache cleared) reads the searched pairs back, the same
+    pairs, without searching; the stored mask is the searched one."""
+    monkeypatch.setenv("SYNMANDEX_CACHE", str(tmp_path))
+    hand = get_hand("xhand_right")
+    exclusions._apart_cached.cache_clear()
+    try:
+        cold = apart_link_pairs(hand)
+        (entry,) = (tmp_path / "arm").rglob("*.npz")
+        stored = read_npz(entry)
+        assert stored is not None
+        searched = np.array([p in cold for p in hand.self_collision_pairs])
+        assert stored["value"].dtype == searched.dtype
+        assert stored["value"].tobytes() == searched.tobytes()
+
+        def boom(*args: object, **kwargs: object) -> None:
+            raise AssertionError("the pair search ran again instead of reading the cache")
+
+        monkeypatch.setattr(exclusions, "min_pair_distances", boom)
+        exclusions._apart_cached.cache_clear()
+        assert apart_link_pairs(hand) == cold
+        with pytest.raises(AssertionError, match="ran again"):  # other settings: another key
+            apart_link_pairs(hand, clearance_m=CLEARANCE_M * 2)
+    finally:
+        exclusions._apart_cached.cache_clear()
 
 
 def test_min_pair_distances_rejects_bad_arguments() -> None:

@@ -16,25 +16,22 @@ pass their limits a little (at most 0.021 rad in the bimanual box rollouts of
 projected gradient descent on each pair's own distance from its ``refine_starts`` closest
 configurations. Pairs whose bound stays above ``clearance_m`` are returned; a pair that does
 not touch produces no contact, so excluding it leaves every trajectory unchanged (tested:
-array-equal rollouts with and without). The result is kept on disk under
-``$SYNMANDEX_CACHE/hands`` (else ``~/.cache/synmandex/hands``), keyed by every input.
+array-equal rollouts with and without). The result is kept in the disk cache
+(:mod:`synmandex.cache`, under ``$SYNMANDEX_CACHE/arm``, else ``~/.cache/synmandex/arm``), keyed
+by every input.
 """
 
 from __future__ import annotations
 
-import contextlib
 import functools
-import hashlib
 import itertools
 import math
-import os
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
-from synmandex._io import atomic_write
+from synmandex.cache import cache_key, cache_root, entry_path, load_or_compute_array
 from synmandex.errors import ConfigError
 from synmandex.hands.collision import capsule_capsule_distance
 
@@ -149,42 +146,21 @@ def min_pair_distances(
     return out
 
 
-def _cache_key(hand: HandModel, pad_rad: float, clearance_m: float) -> str:
-    caps, kin = hand.capsule_geometry(), hand.kinematic_buffers()
-    h = hashlib.sha256(f"{APART_CACHE_VERSION}:{hand.name}:{pad_rad!r}:{clearance_m!r}".encode())
-    h.update(repr(hand.self_collision_pairs).encode())
-    items: list[object] = [caps.link, caps.a, caps.b, caps.radius, hand.lower, hand.upper, *kin]
-    while items:
-        arr = items.pop(0)
-        if isinstance(arr, list | tuple):
-            items[:0] = list(arr)
-            continue
-        if arr is None:  # np.asarray(None).tobytes() would be an object's address
-            h.update(b"None")
-            continue
-        x = arr.detach().cpu().numpy() if isinstance(arr, torch.Tensor) else np.asarray(arr)
-        h.update(str(x.dtype).encode() + str(x.shape).encode())
-        h.update(np.ascontiguousarray(x).tobytes())
-    return h.hexdigest()[:32]
-
-
 @functools.lru_cache(maxsize=8)
 def _apart_cached(hand: HandModel, pad_rad: float, clearance_m: float) -> tuple[tuple[str, str], ...]:
-    env = os.environ.get("SYNMANDEX_CACHE")
-    root = Path(env) if env else Path.home() / ".cache" / "synmandex"
-    path = root / "hands" / f"{_cache_key(hand, pad_rad, clearance_m)}.apart.npy"
-    n = len(hand.self_collision_pairs)
-    mask: np.ndarray | None = None
-    try:
-        loaded = np.load(path)
-        if loaded.shape == (n,) and loaded.dtype == bool:
-            mask = loaded
-    except (OSError, ValueError):
-        pass
-    if mask is None:
-        mask = min_pair_distances(hand, pad_rad) > clearance_m
-        with contextlib.suppress(OSError):
-            atomic_write(path, lambda p: np.save(p, mask))
+    caps, kin = hand.capsule_geometry(), hand.kinematic_buffers()
+    key = cache_key(
+        hand.name, pad_rad, clearance_m, hand.self_collision_pairs,
+        caps.link, caps.a, caps.b, caps.radius, hand.lower, hand.upper, kin,
+        version=APART_CACHE_VERSION,
+    )  # fmt: skip
+    mask = load_or_compute_array(
+        entry_path(cache_root() / "arm", key),
+        lambda: min_pair_distances(hand, pad_rad) > clearance_m,
+        (len(hand.self_collision_pairs),),
+        np.bool_,
+        write_errors="ignore",
+    ).value
     return tuple(p for p, m in zip(hand.self_collision_pairs, mask.tolist(), strict=True) if m)
 
 
