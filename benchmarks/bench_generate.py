@@ -12,8 +12,11 @@ grasps of the same object, lower is more human-like) of the admitted, the ground
 candidates, per object too, and with both ``human`` and ``random`` rows their object-by-object
 comparison (``humanlike_human_vs_random``: over the objects where both admit, the mean of the
 per-object means and on how many the human prior scores lower); ``--no-humanlike`` skips it
-(the reference sets are cached). Runs resume (``--out`` keeps them), so an interrupted
-benchmark continues where it stopped.
+(the reference sets are cached). ``--set PATH=VALUE`` (repeatable) changes one field of every
+row's ``GenerateConfig`` by its dotted path, e.g. ``--set arm_approach=held``
+for an A/B of one setting in the same session. Runs resume (``--out`` keeps them; a changed
+setting changes the config hash, so use another ``--out``), so an interrupted benchmark
+continues where it stopped.
 
     OMP_NUM_THREADS=1 python benchmarks/bench_generate.py --seeds 24 --out bench_out/generate
 """
@@ -80,6 +83,39 @@ def rows(run: Path) -> dict[str, Any]:
     }
 
 
+def with_overrides(cfg: Any, settings: list[str]) -> Any:
+    """``cfg`` with each ``PATH=VALUE`` of ``settings`` set (dotted path, JSON or plain-string value).
+
+    Raises:
+        SystemExit: a setting without ``=``; ConfigError: an unknown path or a bad value.
+    """
+    from synmandex.errors import ConfigError
+
+    if not settings:
+        return cfg
+    data = cfg.to_dict()
+    for item in settings:
+        path, eq, text = item.partition("=")
+        if not eq:
+            raise SystemExit(f"--set expects PATH=VALUE, got {item!r}")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        node = data
+        *parents, leaf = path.split(".")
+        if parents[:1] == ["arm"] and data.get("arm") is None:  # the mode's default arm layout
+            data["arm"] = cfg.arm_config.to_dict()
+        for key in parents:
+            if not isinstance(node.get(key), dict):
+                raise ConfigError(f"--set {path}: {key!r} is not a config section here")
+            node = node[key]
+        if leaf not in node:
+            raise ConfigError(f"--set {path}: no field {leaf!r}; fields: {sorted(node)}")
+        node[leaf] = value
+    return type(cfg).from_dict(data)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=24)
@@ -92,6 +128,13 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("bench_out/generate"))
     ap.add_argument("--no-humanlike", action="store_true", help="skip the human-likeness scores")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="PATH=VALUE",
+        help="override one GenerateConfig field by its dotted path (JSON value), e.g. grasp.energy.w_fc=300",
+    )
     args = ap.parse_args()
 
     from synmandex.pipeline.config import GenerateConfig
@@ -115,6 +158,7 @@ def main() -> None:
             g = cfg.grasp
             opt = dataclasses.replace(g.optimizer, iterations=args.iterations)
             cfg = dataclasses.replace(cfg, grasp=dataclasses.replace(g, optimizer=opt))
+        cfg = with_overrides(cfg, args.set)
         run = args.out / prior
         t0 = time.perf_counter()
         s = generate(objects, cfg, run, resume=True, workers=args.workers, html=False)

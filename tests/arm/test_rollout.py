@@ -24,7 +24,7 @@ from synmandex.arm.rollout import (
     take_plan,
 )
 from synmandex.arm.scene import ArmScene, arm_scene_xml
-from synmandex.errors import ShapeError
+from synmandex.errors import ConfigError, ShapeError
 from synmandex.objects import PreparedObject, prepare
 
 YAW = np.pi / 2  # the box's long side across the two palms
@@ -309,3 +309,64 @@ def test_an_approach_whose_open_fingers_reach_into_the_table_falls_back() -> Non
     np.testing.assert_allclose(back.q_hand_open[0][0], q_curl)
     with pytest.raises(ShapeError, match="q_hand_pre_fallback"):
         plan_rollouts(arms, [T[None]], [q_curl[None]], T_wo, None, cfg, gen, q_hand_pre_fallback=[q_curl])
+
+
+def test_an_approach_through_the_object_is_caught(box: PreparedObject) -> None:
+    """A 12 mm ball 5 cm short of a fingertip's grasp position along the palm approach: the
+    hand sweeps through it on the way and ends clear of it. The IK's object term covers the
+    arm's capsules only, so by default the approach passes; ``approach_object_clearance_m``
+    checks the hand's capsules along the path (no closer than where it ends) and fails it."""
+    import trimesh
+
+    from synmandex.objects.prepare import prepare_mesh
+
+    cfg, arms, _, Ts, qs = _box_task(box, "right")
+    T, q = Ts[0], qs[0]
+    hand = arms[0].hand
+    fk = hand.forward_kinematics(torch.as_tensor(q)[None], torch.as_tensor(T)[None], limits="ignore")
+    kp = fk.keypoints[0].numpy()
+    tip = kp[np.argmax(np.linalg.norm(kp - T[:3, 3], axis=1))]
+    n_palm = T[:3, :3] @ np.array([0.0, 1.0, 0.0])  # the right XHand's palm normal, world
+    T_ball = np.eye(4)
+    T_ball[:3, 3] = tip - 0.05 * n_palm
+    ball = prepare_mesh(trimesh.creation.icosphere(subdivisions=3, radius=0.012), "ball")
+    rc = dataclasses.replace(cfg.rollout, approaches=(("palm", 1.0),))
+    labels = {}
+    for oc in (None, 0.0):
+        c = dataclasses.replace(cfg, rollout=dataclasses.replace(rc, approach_object_clearance_m=oc))
+        gen = torch.Generator().manual_seed(0)
+        labels[oc] = plan_rollouts(arms, [T[None]], [q[None]], T_ball, ball.sdf, c, gen).label[0]
+    assert labels == {None: None, 0.0: "approach_collision"}
+    with pytest.raises(ConfigError, match="approach_object_clearance_m"):
+        dataclasses.replace(rc, approach_object_clearance_m=-0.001)
+
+
+def test_a_preshaped_approach_starts_open(box: PreparedObject) -> None:
+    """``approach_preshape``: the hands start the approach open and reach the approach joints
+    by its end (plan, keyframes, the simulated joints); concat and take keep the start."""
+    from synmandex.arm.rollout import keyframes
+
+    cfg, arms, T_wo, Ts, qs = _box_task(box, "right")
+    hand = arms[0].hand
+    q = np.stack([qs[0]] * 2)
+    q_pre = q + 0.3 * (hand.q_open.numpy() - q)
+    pre = dataclasses.replace(cfg, rollout=dataclasses.replace(cfg.rollout, approach_preshape=True))
+    gen = torch.Generator().manual_seed(0)
+    plan = plan_rollouts(arms, [np.stack([Ts[0]] * 2)], [q], T_wo, box.sdf, pre, gen, q_hand_pre=[q_pre])
+    assert plan.label == (None, None)
+    np.testing.assert_allclose(plan.q_hand_start[0], np.stack([hand.q_open.numpy()] * 2))
+    np.testing.assert_allclose(plan.q_hand_open[0], q_pre)
+    np.testing.assert_allclose(keyframes(plan, 1).q_hand_start[0], hand.q_open.numpy())
+    both = concat_plans([plan, take_plan(plan, [1])])
+    assert both.q_hand_start[0].shape == (3, hand.num_joints)
+    plain = plan_rollouts(arms, [np.stack([Ts[0]] * 2)], [q], T_wo, box.sdf, cfg, gen, q_hand_pre=[q_pre])
+    assert plain.q_hand_start == ()
+    assert keyframes(plain, 0).q_hand_start == ()
+    scene = ArmScene(arm_scene_xml(arms, cfg.layout, box.convex_parts, box.mass, pre.rollout), arms)
+    r = execute_rollout(scene, plan, 0, pre)
+    a0, a1 = r.phases["approach"]
+    start, end = r.q_hand[a0, 0], r.q_hand[a1 - 1, 0]
+    assert np.abs(start - hand.q_open.numpy()).max() < np.abs(start - q_pre[0]).max()
+    assert np.abs(end - q_pre[0]).max() < 0.1
+    with pytest.raises(ConfigError, match="approach_preshape"):
+        dataclasses.replace(cfg.rollout, approach_preshape=1)  # type: ignore[arg-type]

@@ -67,7 +67,23 @@ def test_config_validates_and_round_trips() -> None:
     assert cfg.hand_names == ("xhand_right",)
     assert GenerateConfig().hand_names == ("xhand_right", "xhand_left")
     assert cfg.arm_config.layout.name == "right"
-    bads = ({"mode": "both"}, {"prior": "mano"}, {"seeds": 0}, {"placement_yaws": 0}, {"heading_retries": -1})
+    # the approach: preshaped and object-checked with one hand, held with two ("auto")
+    ro = cfg.arm_config.rollout
+    assert ro.approach_preshape
+    assert ro.approach_object_clearance_m == 0.0
+    two = GenerateConfig().arm_config.rollout
+    assert not two.approach_preshape
+    assert two.approach_object_clearance_m is None
+    assert GenerateConfig(arm_approach="preshaped").arm_config.rollout.approach_object_clearance_m == 0.0
+    held = dataclasses.replace(cfg, arm_approach="held").arm_config.rollout
+    assert not held.approach_preshape
+    assert held.approach_object_clearance_m is None
+    given = dataclasses.replace(cfg, arm=cfg.arm_config, arm_approach="held")
+    assert given.arm_config.rollout.approach_preshape  # a given arm is used as it is
+    bads = (
+        {"mode": "both"}, {"prior": "mano"}, {"seeds": 0}, {"placement_yaws": 0}, {"heading_retries": -1},
+        {"arm_approach": "open"},
+    )  # fmt: skip
     for bad in bads:
         with pytest.raises(ConfigError):
             dataclasses.replace(cfg, **bad)  # type: ignore[arg-type]

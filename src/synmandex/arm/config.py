@@ -226,6 +226,8 @@ class RolloutConfig(Config):
     lift_threshold_m: float = 0.1
     path_checks: int = 8
     approach_clearance_m: float = 0.0
+    approach_object_clearance_m: float | None = None
+    approach_preshape: bool = False
     timestep: float = 0.004
     control_every: int = 5
     arm_kp: float = 3000.0
@@ -236,6 +238,8 @@ class RolloutConfig(Config):
     exclude_apart_pairs: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.approach_preshape, bool):
+            raise ConfigError(f"approach_preshape must be a bool, got {self.approach_preshape!r}")
         if not isinstance(self.exclude_apart_pairs, bool):
             raise ConfigError(f"exclude_apart_pairs must be a bool, got {self.exclude_apart_pairs!r}")
         for name in (
@@ -261,6 +265,8 @@ class RolloutConfig(Config):
                 )
         for name in ("squeeze_s", "hold_s", "squeeze_rad", "arm_kv", "approach_clearance_m"):
             require_non_negative(name, getattr(self, name))
+        if self.approach_object_clearance_m is not None:
+            require_non_negative("approach_object_clearance_m", self.approach_object_clearance_m)
         require_in_range("timestep", self.timestep, 1e-4, 0.02)
         if not (isinstance(self.control_every, int) and self.control_every >= 1):
             raise ConfigError(

@@ -51,6 +51,7 @@ from synmandex.arm.ik import (
     _rows,
     build_ik_problem,
     solve_ik,
+    tg_object_pose,
 )
 from synmandex.arm.robot import ArmHand
 from synmandex.arm.scene import arm_scene_xml
@@ -65,6 +66,7 @@ from synmandex.arm.simulate import (
     run_chunk,
 )
 from synmandex.errors import ShapeError
+from synmandex.kernels.capsules import Capsules
 from synmandex.objects.convex import ConvexPart
 from synmandex.objects.mass import MassProperties
 from synmandex.objects.sdf import SDFGrid
@@ -107,6 +109,9 @@ class RolloutPlan:
     #: per candidate, why a ``wrist_unreachable`` one is (which keyframe, arm and threshold:
     #: :func:`unreachable_reasons`); ``""`` for the others
     unreachable: tuple[str, ...] = ()
+    #: per arm (B, J): where the hands start the approach (``RolloutConfig.approach_preshape``:
+    #: open); empty: at ``q_hand_open``
+    q_hand_start: tuple[np.ndarray, ...] = ()
 
     @property
     def n(self) -> int:
@@ -197,8 +202,8 @@ def plan_rollouts(
     n = rc.path_checks
     tol = -cfg.ik.max_penetration_m
     tgs = [build_ik_problem([arm], [T_g[h]], [q_g[h]], scene, wrist).targets[0] for h, arm in enumerate(arms)]
-    hand_options = [q_open, q_fall] if q_fall else [q_open]
-    ik_p, pre_reach, pre_free, approach_ok, q_open = _choose_approaches(
+    hand_options = _hand_options(arms, [q_open, q_fall] if q_fall else [q_open], B, rc.approach_preshape)
+    ik_p, pre_reach, pre_free, approach_ok, q_start, q_open = _choose_approaches(
         arms, T_g, hand_options, init, ik_g, scene, cfg, generator
     )
     # lift path against the table and, with two arms, the other arm
@@ -242,6 +247,7 @@ def plan_rollouts(
         ik_g,
         time.perf_counter() - t0,
         tuple(why),
+        np_(q_start) if rc.approach_preshape else (),
     )
 
 
@@ -267,22 +273,39 @@ def unreachable_reasons(
     return "; ".join(out) or "unreachable"
 
 
+def _hand_options(
+    arms: Sequence[ArmHand], joints: Sequence[list[torch.Tensor]], B: int, preshape: bool
+) -> list[tuple[list[torch.Tensor], list[torch.Tensor]]]:
+    """The ``(start, approach)`` hand joints (per arm (B, J)) the approaches try, in order: per
+    entry of ``joints``, with ``preshape`` first starting open and closing to them on the way
+    (``RolloutConfig.approach_preshape``), then keeping them throughout."""
+    opened = [arm.hand.q_open[None].expand(B, -1).clone() for arm in arms]
+    out: list[tuple[list[torch.Tensor], list[torch.Tensor]]] = []
+    for q in joints:
+        if preshape:
+            out.append((opened, q))
+        out.append((q, q))
+    return out
+
+
 def _choose_approaches(
     arms: Sequence[ArmHand],
     T_g: Sequence[torch.Tensor],
-    hand_options: Sequence[Sequence[torch.Tensor]],
+    hand_options: Sequence[tuple[Sequence[torch.Tensor], Sequence[torch.Tensor]]],
     init: Sequence[torch.Tensor],
     ik_g: IKResult,
     scene: SceneGeometry,
     cfg: ArmConfig,
     generator: torch.Generator | None,
-) -> tuple[IKResult, torch.Tensor, torch.Tensor, torch.Tensor, list[torch.Tensor]]:
-    """Pre-grasp IK per candidate from the first approach hand joints of ``hand_options``
-    (each per arm (B, J)) and the first of ``cfg.rollout.approaches`` whose pre-grasp is
+) -> tuple[IKResult, torch.Tensor, torch.Tensor, torch.Tensor, list[torch.Tensor], list[torch.Tensor]]:
+    """Pre-grasp IK per candidate from the first ``(start, approach)`` hand joints of
+    ``hand_options`` (each per arm (B, J); the hand moves from ``start`` at the pre-grasp to
+    ``approach`` at the grasp) and the first of ``cfg.rollout.approaches`` whose pre-grasp is
     reachable and clear and whose approach path is clear, with those hand joints (every
     candidate tries the first pair; the others only where the ones before failed; a candidate
     that none suits keeps the first's result). Returns the pre-grasp IK, (B,) bools:
-    reachable, collision free, path clear, and the chosen approach hand joints per arm."""
+    reachable, collision free, path clear, and the chosen start and approach hand joints per
+    arm."""
     rc = cfg.rollout
     B = T_g[0].shape[0]
     local = dataclasses.replace(cfg.ik, analytic_seeds=False, random_seeds=0, lambda_coll=0.0)
@@ -292,11 +315,13 @@ def _choose_approaches(
     reach = torch.zeros(B, dtype=torch.bool)
     free = torch.zeros(B, dtype=torch.bool)
     clear = torch.zeros(B, dtype=torch.bool)
-    chosen = [q.clone() for q in hand_options[0]]
+    chosen = [q.clone() for q in hand_options[0][1]]
+    starts = [q.clone() for q in hand_options[0][0]]
     todo = torch.arange(B)
     if not rc.approaches:
         raise ShapeError("RolloutConfig.approaches must name at least one approach")
-    for q_open in hand_options:
+    for q_start, q_open in hand_options:
+        moving = q_start is not q_open
         if todo.numel() == 0:
             break
         # the approach's table check with the hand joints it approaches with
@@ -320,7 +345,8 @@ def _choose_approaches(
             tg_k = [_rows(tg, todo) for tg in tgs_open]
             clear_k = _approach_clear(
                 arms, tg_k, sub, wrist, ik_k, ik_g, todo, rc.path_checks, tol, cfg.ik.kernels,
-                [q[todo] for q in q_open], rc.approach_clearance_m,
+                [q[todo] for q in q_open], rc.approach_clearance_m, rc.approach_object_clearance_m,
+                [q[todo] for q in q_start] if moving else None,
             )  # fmt: skip
             reach_k = ik_k.reachable
             free_k = torch.ones_like(reach_k)
@@ -335,9 +361,10 @@ def _choose_approaches(
                     v[todo[good]] = True
             for h in range(len(arms)):
                 chosen[h][todo[good]] = q_open[h][todo[good]]
+                starts[h][todo[good]] = q_start[h][todo[good]]
             todo = todo[~good]
     assert ik_p is not None
-    return ik_p, reach, free, clear, chosen
+    return ik_p, reach, free, clear, starts, chosen
 
 
 def _approach_offset(arm: ArmHand, T: torch.Tensor, direction: str, distance: float) -> torch.Tensor:
@@ -402,14 +429,20 @@ def _approach_clear(
     kernels: str,
     q_open: Sequence[torch.Tensor],
     table_clearance: float,
+    object_clearance: float | None = None,
+    q_start: Sequence[torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """(P,) bool: the joint-space approach paths of rows ``rows`` (pre-grasp ``ik_p``, whose
     rows are ``rows``, to the grasp ``ik_g``) clear the object and the other arm by at least
     ``tol`` (negative: an allowed overlap) at ``n`` points, and the table by
     ``table_clearance`` or by the grasp's own clearance (grasp joints, judged by the grasp IK)
-    where that is less; with two arms and the approach's hand joints ``q_open`` (per arm
-    (P, J)), the two hands do not overlap anywhere on the path more than where it ends by
-    ``-tol``."""
+    where that is less; with ``object_clearance`` set, the object by that or by the path's
+    own clearance at its end (the grasp wrist pose with the approach joints) where that is
+    less (the hand's capsules; the arm's keep ``tol``); with ``q_start`` (per arm (P, J)) the
+    hand's capsules are checked against the table and the object with the joints moving from
+    ``q_start`` to ``q_open`` along the path, as the rollout moves them; with two arms and the
+    approach's hand joints ``q_open`` (per arm (P, J)), the two hands do not overlap anywhere
+    on the path more than where it ends by ``-tol``."""
     P = rows.shape[0]
     ok = torch.ones(P, dtype=torch.bool)
     paths = []
@@ -420,24 +453,90 @@ def _approach_clear(
         ev = _evaluate(arm, _expand(tgs[h], n), _repeat_scene(scene, n), wrist, pa.reshape(P * n, 6))
         floor = torch.clamp(g.arms[h].table_clearance_m.to(pa.dtype), max=table_clearance)  # (P,)
         ok &= (ev.table.reshape(P, n) >= floor[:, None]).all(1) & (ev.obj.reshape(P, n) >= tol).all(1)
+        q_from = q_open[h] if q_start is None else q_start[h]
+        if q_start is not None:
+            d_table = _hand_table_clearance(arm, pa, q_from, q_open[h], scene.table_height)  # (P, n)
+            ok &= (d_table >= floor[:, None]).all(1)
+        if object_clearance is not None and scene.sdf is not None and scene.T_world_object is not None:
+            d = _hand_object_clearance(arm, pa, q_from, q_open[h], scene)  # (P, n)
+            # never closer to the object than where the approach ends (the palm arrives there)
+            ok &= (d >= torch.clamp(d[:, -1], max=object_clearance)[:, None]).all(1)
     if len(arms) == 2:
         same = torch.arange(n)[None].expand(P, -1)
         c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths, strict=True))
         ok &= (_pair_clearance(c0, c1, same, same, kernels) >= tol).all(1)
-        ok &= _hands_apart(arms, paths, q_open, tol)
+        ok &= _hands_apart(arms, paths, q_open, tol, q_start)
     return ok
 
 
-def _hands_apart(
-    arms: Sequence[ArmHand], paths: Sequence[torch.Tensor], q_hand: Sequence[torch.Tensor], tol: float
+def _path_hand_capsules(
+    arm: ArmHand, path: torch.Tensor, q_from: torch.Tensor, q_to: torch.Tensor
+) -> Capsules:
+    """The hand's capsules (P n, C, 3) at the arm path points ``path (P, n, 6)``, its joints
+    moving linearly from ``q_from`` to ``q_to`` (each (P, J)) along the path."""
+    P, n, _ = path.shape
+    s = torch.linspace(0.0, 1.0, n, dtype=path.dtype)[None, :, None]
+    q0, q1 = q_from.to(path.dtype), q_to.to(path.dtype)
+    q = (q0[:, None] + s * (q1 - q0)[:, None]).reshape(P * n, -1)
+    fk = arm.forward_kinematics(path.reshape(P * n, 6), q).hand
+    assert fk is not None
+    return arm.hand.capsules(fk)
+
+
+def _hand_table_clearance(
+    arm: ArmHand, path: torch.Tensor, q_from: torch.Tensor, q_to: torch.Tensor, table_height: float
 ) -> torch.Tensor:
-    """(P,) bool: two hands with joints ``q_hand[h] (P, J)`` carried along the arm paths
-    ``paths[h] (P, n, 6)`` never overlap by more than ``-tol`` beyond their overlap at the
-    paths' last point (hand capsules, the simulator's hand geometry)."""
+    """(P, n) smallest height of the hand's capsules above the table plane (metres) along the
+    path (:func:`_path_hand_capsules`)."""
+    P, n, _ = path.shape
+    caps = _path_hand_capsules(arm, path, q_from, q_to)
+    low = torch.minimum(caps.a[..., 2], caps.b[..., 2]) - caps.radius.to(path.dtype)[None]  # (P n, C)
+    return (low.amin(-1) - table_height).reshape(P, n)
+
+
+def _hand_object_clearance(
+    arm: ArmHand,
+    path: torch.Tensor,
+    q_from: torch.Tensor,
+    q_to: torch.Tensor,
+    scene: SceneGeometry,
+    samples: int = 5,
+) -> torch.Tensor:
+    """(P, n) smallest clearance (metres; negative: overlap) of the hand's capsules to the
+    object along the path (:func:`_path_hand_capsules`): ``sdf - radius`` at ``samples``
+    points along every capsule axis (the IK's object term covers the arm's capsules only)."""
+    assert scene.sdf is not None
+    P, n, _ = path.shape
+    caps = _path_hand_capsules(arm, path, q_from, q_to)  # (P n, C, 3) world
+    t = torch.linspace(0.0, 1.0, samples, dtype=path.dtype)[None, None, :, None]
+    pts = caps.a[:, :, None] + t * (caps.b - caps.a)[:, :, None]  # (P n, C, S, 3)
+    Two = tg_object_pose(scene, P, path).repeat_interleave(n, 0)  # (P n, 4, 4)
+    p_obj = torch.einsum("bji,bmj->bmi", Two[:, :3, :3], pts.reshape(P * n, -1, 3) - Two[:, None, :3, 3])
+    sdf = scene.sdf.query(p_obj).sdf.reshape(P * n, -1, samples)  # (P n, C, S)
+    gap = sdf.amin(-1) - caps.radius.to(sdf)[None]  # (P n, C)
+    return gap.amin(-1).reshape(P, n)
+
+
+def _hands_apart(
+    arms: Sequence[ArmHand],
+    paths: Sequence[torch.Tensor],
+    q_hand: Sequence[torch.Tensor],
+    tol: float,
+    q_from: Sequence[torch.Tensor] | None = None,
+) -> torch.Tensor:
+    """(P,) bool: two hands with joints ``q_hand[h] (P, J)`` (moving there linearly from
+    ``q_from[h]`` along the path when given) carried along the arm paths ``paths[h] (P, n, 6)``
+    never overlap by more than ``-tol`` beyond their overlap at the paths' last point (hand
+    capsules, the simulator's hand geometry)."""
     P, n, _ = paths[0].shape
+    s = torch.linspace(0.0, 1.0, n, dtype=paths[0].dtype)[None, :, None]
+    starts = q_from if q_from is not None else q_hand
     fks = [
-        arm.forward_kinematics(p.reshape(P * n, 6), q.to(p.dtype).repeat_interleave(n, 0)).hand
-        for arm, p, q in zip(arms, paths, q_hand, strict=True)
+        arm.forward_kinematics(
+            p.reshape(P * n, 6),
+            (q0.to(p.dtype)[:, None] + s * (q.to(p.dtype) - q0.to(p.dtype))[:, None]).reshape(P * n, -1),
+        ).hand
+        for arm, p, q, q0 in zip(arms, paths, q_hand, starts, strict=True)
     ]
     assert fks[0] is not None
     assert fks[1] is not None
@@ -483,6 +582,7 @@ def concat_plans(plans: Sequence[RolloutPlan]) -> RolloutPlan:
         ik,
         sum(p.seconds for p in plans),
         tuple(w for p in plans for w in (p.unreachable or ("",) * p.n)),
+        cat("q_hand_start") if all(p.q_hand_start for p in plans) else (),
     )
 
 
@@ -509,6 +609,7 @@ def take_plan(plan: RolloutPlan, idx: np.ndarray | Sequence[int]) -> RolloutPlan
         _rows_ik(plan.ik_grasp, torch.as_tensor(ix)),
         plan.seconds,
         tuple(unreachable[i] for i in ix),
+        take("q_hand_start") if plan.q_hand_start else (),
     )
 
 
@@ -528,6 +629,7 @@ def keyframes(plan: RolloutPlan, b: int) -> Keyframes:
         tuple(q[b] for q in plan.q_hand_grasp),
         tuple(q[b] for q in plan.q_hand_squeeze),
         pose7(plan.T_world_object[b]),
+        tuple(q[b] for q in plan.q_hand_start),
     )
 
 

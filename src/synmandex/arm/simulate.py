@@ -225,6 +225,9 @@ class Keyframes:
     q_hand_grasp: tuple[np.ndarray, ...]
     q_hand_squeeze: tuple[np.ndarray, ...]
     object_pose7: np.ndarray  # (7,) the object's start pose
+    #: where the hands start the approach (``RolloutConfig.approach_preshape``: the open hand,
+    #: moving to ``q_hand_open`` over the approach); empty: ``q_hand_open`` throughout
+    q_hand_start: tuple[np.ndarray, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -280,12 +283,13 @@ def execute_keyframes(scene: ArmScene, kf: Keyframes, cfg: RolloutConfig) -> Rol
     :mod:`synmandex.arm.rollout`)."""
     H = len(scene.index)
     J = scene.names[0].num_hand_joints
-    scene.reset(list(kf.q_arm_pre), list(kf.q_hand_open), kf.object_pose7)
+    start = kf.q_hand_start or kf.q_hand_open
+    scene.reset(list(kf.q_arm_pre), list(start), kf.object_pose7)
     dt = cfg.timestep * cfg.control_every
     scene.step(max(1, round(SETTLE_S / cfg.timestep)))
     z0 = float(scene.data.qpos[scene.object_qpos + 2])
     ends = {
-        "approach": ((kf.q_arm_pre, kf.q_arm_grasp), (kf.q_hand_open, kf.q_hand_open)),
+        "approach": ((kf.q_arm_pre, kf.q_arm_grasp), (start, kf.q_hand_open)),
         "close": ((kf.q_arm_grasp, kf.q_arm_grasp), (kf.q_hand_open, kf.q_hand_grasp)),
         "squeeze": ((kf.q_arm_grasp, kf.q_arm_grasp), (kf.q_hand_grasp, kf.q_hand_squeeze)),
         "lift": ((kf.q_arm_grasp, kf.q_arm_lift), (kf.q_hand_squeeze, kf.q_hand_squeeze)),
