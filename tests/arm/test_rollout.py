@@ -311,11 +311,12 @@ def test_an_approach_whose_open_fingers_reach_into_the_table_falls_back() -> Non
         plan_rollouts(arms, [T[None]], [q_curl[None]], T_wo, None, cfg, gen, q_hand_pre_fallback=[q_curl])
 
 
-def test_an_approach_through_the_object_is_caught(box: PreparedObject) -> None:
+def test_a_preshaped_approach_through_the_object_falls_back_to_the_held_one(box: PreparedObject) -> None:
     """A 12 mm ball 5 cm short of a fingertip's grasp position along the palm approach: the
-    hand sweeps through it on the way and ends clear of it. The IK's object term covers the
-    arm's capsules only, so by default the approach passes; ``approach_object_clearance_m``
-    checks the hand's capsules along the path (no closer than where it ends) and fails it."""
+    opening and closing hand sweeps through it on the way and ends clear of it. Without
+    ``approach_object_clearance_m`` the preshaped approach is planned (the IK's object term
+    covers the arm's capsules only); with it that approach fails and the held one, checked as
+    before, is planned instead (its start is the approach joints, not the open hand)."""
     import trimesh
 
     from synmandex.objects.prepare import prepare_mesh
@@ -330,13 +331,16 @@ def test_an_approach_through_the_object_is_caught(box: PreparedObject) -> None:
     T_ball = np.eye(4)
     T_ball[:3, 3] = tip - 0.05 * n_palm
     ball = prepare_mesh(trimesh.creation.icosphere(subdivisions=3, radius=0.012), "ball")
-    rc = dataclasses.replace(cfg.rollout, approaches=(("palm", 1.0),))
-    labels = {}
+    rc = dataclasses.replace(cfg.rollout, approaches=(("palm", 1.0),), approach_preshape=True)
+    starts = {}
     for oc in (None, 0.0):
         c = dataclasses.replace(cfg, rollout=dataclasses.replace(rc, approach_object_clearance_m=oc))
         gen = torch.Generator().manual_seed(0)
-        labels[oc] = plan_rollouts(arms, [T[None]], [q[None]], T_ball, ball.sdf, c, gen).label[0]
-    assert labels == {None: None, 0.0: "approach_collision"}
+        plan = plan_rollouts(arms, [T[None]], [q[None]], T_ball, ball.sdf, c, gen, q_hand_pre=[q[None]])
+        assert plan.label == (None,)
+        starts[oc] = plan.q_hand_start[0][0]
+    np.testing.assert_allclose(starts[None], hand.q_open.numpy())  # preshaped
+    np.testing.assert_allclose(starts[0.0], q)  # held
     with pytest.raises(ConfigError, match="approach_object_clearance_m"):
         dataclasses.replace(rc, approach_object_clearance_m=-0.001)
 

@@ -67,14 +67,11 @@ def test_config_validates_and_round_trips() -> None:
     assert cfg.hand_names == ("xhand_right",)
     assert GenerateConfig().hand_names == ("xhand_right", "xhand_left")
     assert cfg.arm_config.layout.name == "right"
-    # the approach: preshaped and object-checked with one hand, held with two ("auto")
-    ro = cfg.arm_config.rollout
-    assert ro.approach_preshape
-    assert ro.approach_object_clearance_m == 0.0
-    two = GenerateConfig().arm_config.rollout
-    assert not two.approach_preshape
-    assert two.approach_object_clearance_m is None
-    assert GenerateConfig(arm_approach="preshaped").arm_config.rollout.approach_object_clearance_m == 0.0
+    # the approach: preshaped and object-checked in both modes, or held
+    for mode_cfg in (cfg, GenerateConfig()):
+        ro = mode_cfg.arm_config.rollout
+        assert ro.approach_preshape
+        assert ro.approach_object_clearance_m == 0.0
     held = dataclasses.replace(cfg, arm_approach="held").arm_config.rollout
     assert not held.approach_preshape
     assert held.approach_object_clearance_m is None

@@ -436,11 +436,12 @@ def _approach_clear(
     rows are ``rows``, to the grasp ``ik_g``) clear the object and the other arm by at least
     ``tol`` (negative: an allowed overlap) at ``n`` points, and the table by
     ``table_clearance`` or by the grasp's own clearance (grasp joints, judged by the grasp IK)
-    where that is less; with ``object_clearance`` set, the object by that or by the path's
-    own clearance at its end (the grasp wrist pose with the approach joints) where that is
-    less (the hand's capsules; the arm's keep ``tol``); with ``q_start`` (per arm (P, J)) the
-    hand's capsules are checked against the table and the object with the joints moving from
-    ``q_start`` to ``q_open`` along the path, as the rollout moves them; with two arms and the
+    where that is less; with ``q_start`` (per arm (P, J)) the hand's capsules are checked
+    against the table with the joints moving from ``q_start`` to ``q_open`` along the path,
+    as the rollout moves them, and (``object_clearance`` set) against the object: no closer
+    than that or than the path's own clearance at its end (the grasp wrist pose with the
+    approach joints), whichever is less; without ``q_start`` only the arm's capsules are
+    checked against the object (by ``tol``); with two arms and the
     approach's hand joints ``q_open`` (per arm (P, J)), the two hands do not overlap anywhere
     on the path more than where it ends by ``-tol``."""
     P = rows.shape[0]
@@ -457,7 +458,7 @@ def _approach_clear(
         if q_start is not None:
             d_table = _hand_table_clearance(arm, pa, q_from, q_open[h], scene.table_height)  # (P, n)
             ok &= (d_table >= floor[:, None]).all(1)
-        if object_clearance is not None and scene.sdf is not None and scene.T_world_object is not None:
+        if q_start is not None and object_clearance is not None and scene.sdf is not None:
             d = _hand_object_clearance(arm, pa, q_from, q_open[h], scene)  # (P, n)
             # never closer to the object than where the approach ends (the palm arrives there)
             ok &= (d >= torch.clamp(d[:, -1], max=object_clearance)[:, None]).all(1)

@@ -98,18 +98,17 @@ class GenerateConfig(Config):
     fingers would reach into the table at the grasp's wrist pose). Measured on the 25-class
     subset, 16 candidates each, one hand: ``"contact"`` and ``"auto"`` both admit 193 of 400
     (human prior), but ``"contact"`` leaves 2 classes with none instead of 4
-    (docs/generate.md). ``arm_approach`` ``"preshaped"``: the hands start each approach open
-    and close to those joints on the way (``RolloutConfig.approach_preshape``; a finger held
-    curled round the object's far side from 10 cm back sweeps through it and knocks it before
-    the grasp), and their capsules come no closer to the object on the way than where the
-    approach ends (``approach_object_clearance_m`` = 0; where that fails the next approach,
-    the same approach with the joints held, then the fallback joints are tried); ``"held"``:
-    the approach joints held throughout and only the arms' capsules checked against the
-    object; ``"auto"`` (default): preshaped with one hand, held with two (with two hands the
-    other hand braces the object and the compliant fingers brush past it: preshaped, 25
-    classes x 16, two hands admitted 236 instead of 242 and the rigid-capsule object check
-    rejected approaches the simulation admits; one hand 213 instead of 193, docs/generate.md).
-    It sets the default arm set-up (``arm`` unset); a given ``arm`` is used as it is.
+    (docs/generate.md). ``arm_approach`` ``"preshaped"`` (default): the hands start each
+    approach open and close to those joints on the way (``RolloutConfig.approach_preshape``;
+    a finger held curled round the object's far side from 10 cm back sweeps through it and
+    knocks it before the grasp), their capsules no closer to the object on the way than where
+    the approach ends (``approach_object_clearance_m`` = 0); where no direction allows that,
+    the approach with the joints held is planned as before. ``"held"``: the joints held
+    throughout, only the arms' capsules checked against the object. Measured on the 25-class
+    subset, 16 candidates each, human prior: one hand 193 -> 215 admitted, two hands
+    242 -> 246, admitted demonstrations knocked on the approach 35 -> 6 and 79 -> 56
+    (docs/generate.md). It sets the default arm set-up (``arm`` unset); a given ``arm`` is
+    used as it is.
     With ``arm_mounts`` the grasp optimiser also keeps the arm links that move with each
     wrist (:meth:`~synmandex.arm.robot.ArmHand.mount_capsules`) out of the object, above the
     table and clear of the other hand, so that two arms fit beside each other (docs/generate.md).
@@ -129,7 +128,7 @@ class GenerateConfig(Config):
     heading_retries: int = 5
     arm_pregrasp: Literal["auto", "contact", "open"] = "contact"
     arm_squeeze: Literal["derived", "closing"] = "derived"
-    arm_approach: Literal["auto", "preshaped", "held"] = "auto"
+    arm_approach: Literal["preshaped", "held"] = "preshaped"
     arm_mounts: bool = True
     proposals: ProposalConfig = dataclasses.field(default_factory=ProposalConfig)
     retarget: RetargetConfig = dataclasses.field(default_factory=RetargetConfig)
@@ -152,10 +151,8 @@ class GenerateConfig(Config):
             raise ConfigError(f"mode must be one of {MODES}, got {self.mode!r}")
         if self.prior not in PRIORS:
             raise ConfigError(f"prior must be one of {PRIORS}, got {self.prior!r}")
-        if self.arm_approach not in ("auto", "preshaped", "held"):
-            raise ConfigError(
-                f"arm_approach must be 'auto', 'preshaped' or 'held', got {self.arm_approach!r}"
-            )
+        if self.arm_approach not in ("preshaped", "held"):
+            raise ConfigError(f"arm_approach must be 'preshaped' or 'held', got {self.arm_approach!r}")
         if not isinstance(self.arm_mounts, bool):
             raise ConfigError(f"arm_mounts must be a bool, got {self.arm_mounts!r}")
         if self.arm_pregrasp not in ("auto", "contact", "open"):
@@ -187,7 +184,7 @@ class GenerateConfig(Config):
         if self.arm is not None:
             return self.arm
         cfg = ArmConfig(layout=default_layout(self.mode))
-        pre = self.arm_approach == "preshaped" or (self.arm_approach == "auto" and self.mode != "bimanual")
+        pre = self.arm_approach == "preshaped"
         rollout = dataclasses.replace(
             cfg.rollout, approach_preshape=pre, approach_object_clearance_m=0.0 if pre else None
         )
