@@ -124,7 +124,7 @@ def _tensor(x: np.ndarray | torch.Tensor) -> torch.Tensor:
 
 
 def _path_points(q0: torch.Tensor, q1: torch.Tensor, n: int) -> torch.Tensor:
-    """(B, 6) x 2 -> (B, n, 6) points on the joint-space line."""
+    """(B, D) x 2 -> (B, n, D) points on the joint-space line (arm or hand joints)."""
     s = torch.linspace(0, 1, n, dtype=q0.dtype)[None, :, None]
     return q0[:, None] + s * (q1 - q0)[:, None]
 
@@ -454,12 +454,12 @@ def _approach_clear(
         ev = _evaluate(arm, _expand(tgs[h], n), _repeat_scene(scene, n), wrist, pa.reshape(P * n, 6))
         floor = torch.clamp(g.arms[h].table_clearance_m.to(pa.dtype), max=table_clearance)  # (P,)
         ok &= (ev.table.reshape(P, n) >= floor[:, None]).all(1) & (ev.obj.reshape(P, n) >= tol).all(1)
-        q_from = q_open[h] if q_start is None else q_start[h]
-        if q_start is not None:
-            d_table = _hand_table_clearance(arm, pa, q_from, q_open[h], scene.table_height)  # (P, n)
-            ok &= (d_table >= floor[:, None]).all(1)
-        if q_start is not None and object_clearance is not None and scene.sdf is not None:
-            d = _hand_object_clearance(arm, pa, q_from, q_open[h], scene)  # (P, n)
+        if q_start is None:
+            continue
+        caps = _path_hand_capsules(arm, pa, q_start[h], q_open[h])
+        ok &= (_hand_table_clearance(caps, P, n, scene.table_height) >= floor[:, None]).all(1)
+        if object_clearance is not None and scene.sdf is not None:
+            d = _hand_object_clearance(caps, P, n, scene)  # (P, n)
             # never closer to the object than where the approach ends (the palm arrives there)
             ok &= (d >= torch.clamp(d[:, -1], max=object_clearance)[:, None]).all(1)
     if len(arms) == 2:
@@ -476,42 +476,30 @@ def _path_hand_capsules(
     """The hand's capsules (P n, C, 3) at the arm path points ``path (P, n, 6)``, its joints
     moving linearly from ``q_from`` to ``q_to`` (each (P, J)) along the path."""
     P, n, _ = path.shape
-    s = torch.linspace(0.0, 1.0, n, dtype=path.dtype)[None, :, None]
-    q0, q1 = q_from.to(path.dtype), q_to.to(path.dtype)
-    q = (q0[:, None] + s * (q1 - q0)[:, None]).reshape(P * n, -1)
+    q = _path_points(q_from.to(path.dtype), q_to.to(path.dtype), n).reshape(P * n, -1)
     fk = arm.forward_kinematics(path.reshape(P * n, 6), q).hand
     assert fk is not None
     return arm.hand.capsules(fk)
 
 
-def _hand_table_clearance(
-    arm: ArmHand, path: torch.Tensor, q_from: torch.Tensor, q_to: torch.Tensor, table_height: float
-) -> torch.Tensor:
-    """(P, n) smallest height of the hand's capsules above the table plane (metres) along the
-    path (:func:`_path_hand_capsules`)."""
-    P, n, _ = path.shape
-    caps = _path_hand_capsules(arm, path, q_from, q_to)
-    low = torch.minimum(caps.a[..., 2], caps.b[..., 2]) - caps.radius.to(path.dtype)[None]  # (P n, C)
+def _hand_table_clearance(caps: Capsules, P: int, n: int, table_height: float) -> torch.Tensor:
+    """(P, n) smallest height above the table plane (metres) of the hand capsules ``caps``
+    (P n, C, 3) posed along a path (:func:`_path_hand_capsules`)."""
+    low = torch.minimum(caps.a[..., 2], caps.b[..., 2]) - caps.radius.to(caps.a.dtype)[None]  # (P n, C)
     return (low.amin(-1) - table_height).reshape(P, n)
 
 
 def _hand_object_clearance(
-    arm: ArmHand,
-    path: torch.Tensor,
-    q_from: torch.Tensor,
-    q_to: torch.Tensor,
-    scene: SceneGeometry,
-    samples: int = 5,
+    caps: Capsules, P: int, n: int, scene: SceneGeometry, samples: int = 5
 ) -> torch.Tensor:
-    """(P, n) smallest clearance (metres; negative: overlap) of the hand's capsules to the
-    object along the path (:func:`_path_hand_capsules`): ``sdf - radius`` at ``samples``
-    points along every capsule axis (the IK's object term covers the arm's capsules only)."""
+    """(P, n) smallest clearance (metres; negative: overlap) to the object of the hand capsules
+    ``caps`` (P n, C, 3) posed along a path (:func:`_path_hand_capsules`): ``sdf - radius`` at
+    ``samples`` points along every capsule axis (the IK's object term covers the arm's
+    capsules only)."""
     assert scene.sdf is not None
-    P, n, _ = path.shape
-    caps = _path_hand_capsules(arm, path, q_from, q_to)  # (P n, C, 3) world
-    t = torch.linspace(0.0, 1.0, samples, dtype=path.dtype)[None, None, :, None]
+    t = torch.linspace(0.0, 1.0, samples, dtype=caps.a.dtype)[None, None, :, None]
     pts = caps.a[:, :, None] + t * (caps.b - caps.a)[:, :, None]  # (P n, C, S, 3)
-    Two = tg_object_pose(scene, P, path).repeat_interleave(n, 0)  # (P n, 4, 4)
+    Two = tg_object_pose(scene, P, caps.a).repeat_interleave(n, 0)  # (P n, 4, 4)
     p_obj = torch.einsum("bji,bmj->bmi", Two[:, :3, :3], pts.reshape(P * n, -1, 3) - Two[:, None, :3, 3])
     sdf = scene.sdf.query(p_obj).sdf.reshape(P * n, -1, samples)  # (P n, C, S)
     gap = sdf.amin(-1) - caps.radius.to(sdf)[None]  # (P n, C)
@@ -530,12 +518,10 @@ def _hands_apart(
     never overlap by more than ``-tol`` beyond their overlap at the paths' last point (hand
     capsules, the simulator's hand geometry)."""
     P, n, _ = paths[0].shape
-    s = torch.linspace(0.0, 1.0, n, dtype=paths[0].dtype)[None, :, None]
     starts = q_from if q_from is not None else q_hand
     fks = [
         arm.forward_kinematics(
-            p.reshape(P * n, 6),
-            (q0.to(p.dtype)[:, None] + s * (q.to(p.dtype) - q0.to(p.dtype))[:, None]).reshape(P * n, -1),
+            p.reshape(P * n, 6), _path_points(q0.to(p.dtype), q.to(p.dtype), n).reshape(P * n, -1)
         ).hand
         for arm, p, q, q0 in zip(arms, paths, q_hand, starts, strict=True)
     ]
