@@ -9,14 +9,15 @@ Joint limits at the API boundary (``forward_kinematics(..., limits=...)``):
 ``"raise"`` (default) rejects NaN/inf and values outside ``[lower, upper]`` (tolerance 1e-6
 rad) with :class:`JointLimitError`; ``"clamp"`` clamps (gradient zero outside); ``"ignore"``
 evaluates the kinematics as given (for optimisers that penalise limits themselves).
+
+The config and the records the queries return live in :mod:`synmandex.hands.config` and
+:mod:`synmandex.hands.records` and are re-exported here.
 """
 
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
-from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal, NamedTuple
 
@@ -24,11 +25,11 @@ import numpy as np
 import torch
 
 from synmandex.cache import cache_key, cache_root, entry_path, load_or_compute_array
-from synmandex.config import Config
-from synmandex.errors import ConfigError, DescriptionError, ShapeError, SynmandexError
+from synmandex.errors import ConfigError, DescriptionError, ShapeError
 from synmandex.hands import collision as col
 from synmandex.hands import fused
 from synmandex.hands.collision import farthest_point_indices as farthest_point_indices_np
+from synmandex.hands.config import HandConfig as HandConfig
 from synmandex.hands.description import KinematicTree, parse_mjcf, parse_urdf
 from synmandex.hands.fitting import union_surface_points
 from synmandex.hands.kinematics import (
@@ -42,6 +43,14 @@ from synmandex.hands.kinematics import (
     rotate_on_links_grouped,
     soa_to_matrices,
 )
+from synmandex.hands.records import CapsuleGeometry as CapsuleGeometry
+from synmandex.hands.records import ContactCandidates as ContactCandidates
+from synmandex.hands.records import HandFK as HandFK
+from synmandex.hands.records import JointLimitError as JointLimitError
+from synmandex.hands.records import JointLimits as JointLimits
+from synmandex.hands.records import KeypointGeometry as KeypointGeometry
+from synmandex.hands.records import LimitMode as LimitMode
+from synmandex.hands.records import SurfacePoints as SurfacePoints
 from synmandex.hands.spec import HandSpec, load_hand_spec
 
 #: Bump when the pair search of ``HandModel`` changes meaning (invalidates the disk cache).
@@ -49,122 +58,6 @@ PAIR_CACHE_VERSION = "pairs-2"
 
 if TYPE_CHECKING:
     from synmandex.hands.vendor_meshes import MeshPenetration, VendorMeshes
-
-LimitMode = Literal["raise", "clamp", "ignore"]
-
-
-class JointLimitError(SynmandexError, ValueError):
-    """Joint values outside the hand's limits (or not finite) where limits are enforced."""
-
-
-@dataclasses.dataclass(frozen=True)
-class HandConfig(Config):
-    """Build settings of a :class:`HandModel`.
-
-    ``num_surface_points`` points are spread over the capsules (placed with ``seed``).
-    Self-collision checks keep only capsule pairs that come within ``pair_margin`` (m) of
-    each other in at least one of ``pair_samples`` random in-limit configurations (plus the
-    open pose), each pair's closest sample then refined by projected gradient descent on its
-    own distance (only pairs between one and three margins apart at their closest sample: the
-    rest are decided by the samples); ``pair_samples = 0`` keeps every pair of non-adjacent
-    links.
-    ``kernels = "auto"`` runs the FK, surface points, contact candidates and the
-    self-collision query on CPU tensors through the fused numba kernels of
-    :mod:`synmandex.hands.fused` (forward and backward; same values as the torch path up to
-    float rounding), other devices through torch; ``"torch"`` always uses the eager torch
-    kernels.
-    """
-
-    num_surface_points: int = 1024
-    seed: int = 0
-    pair_samples: int = 2048
-    pair_margin: float = 0.01
-    kernels: Literal["auto", "torch"] = "auto"
-
-    def __post_init__(self) -> None:
-        if self.kernels not in ("auto", "torch"):
-            raise ConfigError(f"kernels must be 'auto' or 'torch', got kernels={self.kernels!r}")
-        if not (isinstance(self.pair_samples, int) and self.pair_samples >= 0):
-            raise ConfigError(f"pair_samples must be an integer >= 0, got pair_samples={self.pair_samples!r}")
-        if not (isinstance(self.pair_margin, int | float) and self.pair_margin > 0):
-            raise ConfigError(f"pair_margin must be a number > 0, got pair_margin={self.pair_margin!r}")
-        if not (isinstance(self.num_surface_points, int) and 16 <= self.num_surface_points <= 100_000):
-            raise ConfigError(
-                "num_surface_points must be an integer in [16, 100000], "
-                f"got num_surface_points={self.num_surface_points!r}"
-            )
-
-
-class HandFK(NamedTuple):
-    """Forward kinematics of a batch: link poses and keypoints, in one frame.
-
-    The frame is ``world`` when a wrist pose was given, else the hand's root (wrist) frame.
-    """
-
-    T_world_link: torch.Tensor  # (B, L, 4, 4)
-    keypoints: torch.Tensor  # (B, N, 3)
-
-    @property
-    def link_poses(self) -> torch.Tensor:
-        """Alias of ``T_world_link``, (B, L, 4, 4)."""
-        return self.T_world_link
-
-
-class ContactCandidates(NamedTuple):
-    """Contact candidate points and outward normals, with the link each belongs to."""
-
-    points: torch.Tensor  # (B, K, 3)
-    normals: torch.Tensor  # (B, K, 3)
-    link_index: torch.Tensor  # (K,) long
-
-
-class SurfacePoints:
-    """Points on the hand's primitive surface (B, P, 3) and their outward normals (B, P, 3).
-
-    ``normals`` is computed on first access, under the autograd mode of that access (most
-    callers, e.g. penetration into an object SDF, only need the points, and the normals are
-    another (B, P, 3) output to write); it is kept afterwards. Unpacks as ``points, normals``.
-    """
-
-    __slots__ = ("_make_normals", "_normals", "points")
-
-    def __init__(self, points: torch.Tensor, make_normals: Callable[[], torch.Tensor]) -> None:
-        self.points = points
-        self._normals: torch.Tensor | None = None
-        self._make_normals = make_normals
-
-    @property
-    def normals(self) -> torch.Tensor:
-        """(B, P, 3) unit outward normals."""
-        if self._normals is None:
-            self._normals = self._make_normals()
-        return self._normals
-
-    def __iter__(self) -> Iterator[torch.Tensor]:
-        return iter((self.points, self.normals))
-
-
-class CapsuleGeometry(NamedTuple):
-    """The hand's C capsules in their links' frames (:meth:`HandModel.capsule_geometry`)."""
-
-    link: torch.Tensor  # (C,) long, index into link_names
-    a: torch.Tensor  # (C, 3) first endpoint, link frame
-    b: torch.Tensor  # (C, 3) second endpoint, link frame
-    radius: torch.Tensor  # (C,)
-
-
-class KeypointGeometry(NamedTuple):
-    """The hand's N keypoints as offsets in their links' frames (:meth:`HandModel.keypoint_geometry`)."""
-
-    link: torch.Tensor  # (N,) long, index into link_names
-    offset: torch.Tensor  # (N, 3) link frame
-
-
-class JointLimits(NamedTuple):
-    """Joint limits (:meth:`HandModel.joint_limits`)."""
-
-    lower: torch.Tensor  # (J,)
-    upper: torch.Tensor  # (J,)
 
 
 class _Buffers(NamedTuple):
