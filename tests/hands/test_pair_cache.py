@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from identical import assert_identical  # tests/identical.py
+from synmandex.hands import pairs
 from synmandex.hands.model import HandConfig, HandModel
 from synmandex.hands.registry import hand_yaml
 
@@ -23,7 +24,7 @@ def test_pair_mask_is_cached_and_reused(tmp_path: Path, monkeypatch: pytest.Monk
     def boom(*args: object, **kwargs: object) -> None:
         raise AssertionError("the pair search ran again instead of reading the cache")
 
-    monkeypatch.setattr(HandModel, "_pairs_that_come_close", boom)
+    monkeypatch.setattr(pairs, "pairs_that_come_close", boom)
     again = HandModel.from_yaml(hand_yaml("xhand_right"), cfg)
     assert_identical(first._buffers64, again._buffers64)  # every buffer, the kept pairs among them
     assert first.self_collision_pairs == again.self_collision_pairs
@@ -49,7 +50,7 @@ def test_pair_cache_key_is_stable_across_processes(tmp_path: Path, monkeypatch: 
     def boom(*args: object, **kwargs: object) -> None:
         raise AssertionError("the pair search ran again instead of reading the other process's cache")
 
-    monkeypatch.setattr(HandModel, "_pairs_that_come_close", boom)
+    monkeypatch.setattr(pairs, "pairs_that_come_close", boom)
     HandModel.from_yaml(hand_yaml("xhand_left"), HandConfig(num_surface_points=64, pair_samples=256))
 
 

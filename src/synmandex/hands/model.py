@@ -10,8 +10,12 @@ Joint limits at the API boundary (``forward_kinematics(..., limits=...)``):
 rad) with :class:`JointLimitError`; ``"clamp"`` clamps (gradient zero outside); ``"ignore"``
 evaluates the kinematics as given (for optimisers that penalise limits themselves).
 
-The config and the records the queries return live in :mod:`synmandex.hands.config` and
-:mod:`synmandex.hands.records` and are re-exported here.
+The buffers are built by :mod:`synmandex.hands.build` (self-collision pairs:
+:mod:`synmandex.hands.pairs`);
+the config and the records the queries return live in :mod:`synmandex.hands.config` and
+:mod:`synmandex.hands.records` and are re-exported here. The file is over 500 lines because
+it is the one class: each query is a short method over those modules' kernels, and
+splitting the class would scatter one API over several files.
 """
 
 from __future__ import annotations
@@ -24,25 +28,22 @@ from typing import TYPE_CHECKING, Literal, NamedTuple
 import numpy as np
 import torch
 
-from synmandex.cache import cache_key, cache_root, entry_path, load_or_compute_array
 from synmandex.errors import ConfigError, DescriptionError, ShapeError
 from synmandex.hands import collision as col
 from synmandex.hands import fused
-from synmandex.hands.collision import farthest_point_indices as farthest_point_indices_np
+from synmandex.hands.build import HandBuffers, build_hand, find_link
 from synmandex.hands.config import HandConfig as HandConfig
 from synmandex.hands.description import KinematicTree, parse_mjcf, parse_urdf
-from synmandex.hands.fitting import union_surface_points
 from synmandex.hands.kinematics import (
     KinematicBuffers,
-    build_kinematic_buffers,
-    forward_kinematics,
     forward_kinematics_soa,
-    points_on_links,
     points_on_links_grouped,
     points_on_links_soa,
     rotate_on_links_grouped,
     soa_to_matrices,
 )
+from synmandex.hands.pairs import PAIR_CACHE_VERSION as PAIR_CACHE_VERSION
+from synmandex.hands.pairs import link_parents
 from synmandex.hands.records import CapsuleGeometry as CapsuleGeometry
 from synmandex.hands.records import ContactCandidates as ContactCandidates
 from synmandex.hands.records import HandFK as HandFK
@@ -53,36 +54,8 @@ from synmandex.hands.records import LimitMode as LimitMode
 from synmandex.hands.records import SurfacePoints as SurfacePoints
 from synmandex.hands.spec import HandSpec, load_hand_spec
 
-#: Bump when the pair search of ``HandModel`` changes meaning (invalidates the disk cache).
-PAIR_CACHE_VERSION = "pairs-2"
-
 if TYPE_CHECKING:
     from synmandex.hands.vendor_meshes import MeshPenetration, VendorMeshes
-
-
-class _Buffers(NamedTuple):
-    kin: KinematicBuffers
-    kp_link: torch.Tensor  # (N,) long
-    kp_offset: torch.Tensor  # (N, 3)
-    cap_link: torch.Tensor  # (C,) long
-    cap_a: torch.Tensor  # (C, 3)
-    cap_b: torch.Tensor  # (C, 3)
-    cap_r: torch.Tensor  # (C,)
-    cap_ends: torch.Tensor  # (2C, 4) homogeneous [a, 1] and [b - a, 0] of every capsule, sorted by link
-    cap_ends_inverse: torch.Tensor  # (2C,) long: cap_ends[cap_ends_inverse] = cat([a, b - a])
-    surf_p: torch.Tensor  # (P, 3) sorted by link
-    surf_n: torch.Tensor  # (P, 3)
-    surf_link: torch.Tensor  # (P,) long
-    cand_p: torch.Tensor  # (K, 3) sorted by link
-    cand_n: torch.Tensor  # (K, 3)
-    cand_link: torch.Tensor  # (K,) long
-    pair_i: torch.Tensor  # (Pp,) long, capsule index
-    pair_j: torch.Tensor  # (Pp,) long
-    pair_gather: torch.Tensor  # (pairs, maxM) long into cat([d, inf])
-    pair_r: torch.Tensor  # (Pp,) r_i + r_j
-    pair_link: torch.Tensor  # (Pp,) long, row of pair_gather holding each capsule pair
-    lower: torch.Tensor  # (J,)
-    upper: torch.Tensor  # (J,)
 
 
 class _FusedArrays(NamedTuple):
@@ -90,20 +63,6 @@ class _FusedArrays(NamedTuple):
     surf_rows: np.ndarray  # (S, 3) int64 (link, start, stop)
     cand_rows: np.ndarray
     cap_d: torch.Tensor  # (C, 3) capsule axes b - a in their link's frame
-
-
-def _sort_by_link(
-    points: np.ndarray, normals: np.ndarray, link: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[tuple[int, int, int], ...], np.ndarray]:
-    """Sort points by link (stable); returns points, normals, links, ``(link, start, stop)``
-    slices and the sorting order."""
-    order = np.argsort(link, kind="stable")
-    points, normals, link = points[order], normals[order], link[order]
-    slices = []
-    for lk in np.unique(link):
-        idx = np.nonzero(link == lk)[0]
-        slices.append((int(lk), int(idx[0]), int(idx[-1]) + 1))
-    return points, normals, link, tuple(slices), order
 
 
 class HandModel:
@@ -148,8 +107,18 @@ class HandModel:
             self._idx(lk, "link")
         self.keypoint_names = [k.name for k in spec.keypoints]
         self.keypoint_human_index = [(-1 if k.human_index is None else k.human_index) for k in spec.keypoints]
-        self._buffers64 = self._build_buffers()
-        self._cache: dict[tuple[str, torch.dtype], _Buffers] = {}
+        self._buffers64, layout = build_hand(
+            spec, tree, self.joint_names, self.lower, self.upper, self.q_open, self.config
+        )
+        self._surf_slices, self._cand_slices, self._cap_slices = (
+            layout.surf_slices,
+            layout.cand_slices,
+            layout.cap_slices,
+        )
+        self.collision_links = layout.collision_links
+        self.contact_region_names = layout.contact_region_names
+        self.self_collision_pairs = layout.self_collision_pairs
+        self._cache: dict[tuple[str, torch.dtype], HandBuffers] = {}
         self._fused_cache: dict[torch.dtype, _FusedArrays] = {}
         self.vendor_meshes: VendorMeshes | None = None
 
@@ -171,320 +140,14 @@ class HandModel:
         return cls(spec, tree, config)
 
     def _idx(self, link: str, what: str) -> int:
-        if link not in self._link_index:
-            raise DescriptionError(
-                f"{self.name}: unknown {what} {link!r}; links: {', '.join(self.link_names)}"
-            )
-        return self._link_index[link]
+        return find_link(self.name, self._link_index, link, what)
 
-    def _build_buffers(self) -> _Buffers:
-        spec = self.spec
-        kin = build_kinematic_buffers(self.tree, self.joint_names)
-        kp_link = torch.tensor([self._idx(k.link, "keypoint link") for k in spec.keypoints], dtype=torch.long)
-        kp_off = torch.tensor([k.offset for k in spec.keypoints], dtype=torch.float64).reshape(-1, 3)
-        caps = [c for link in spec.primitives for c in spec.primitives[link]]
-        if not caps:
-            raise DescriptionError(f"{self.name}: no collision primitives")
-        cap_link = np.array([self._idx(c.link, "primitive link") for c in caps])
-        a = np.array([c.a for c in caps])
-        b = np.array([c.b for c in caps])
-        r = np.array([c.radius for c in caps])
-        self.collision_links = [self.link_names[i] for i in sorted(set(cap_link.tolist()))]
-        # surface samples: dense pool on each link's union surface, then farthest-point subsets
-        rng = np.random.default_rng(self.config.seed)
-        pool_p: list[np.ndarray] = []
-        pool_n: list[np.ndarray] = []
-        pool_l: list[np.ndarray] = []
-        areas: list[float] = []
-        n_pool = 1500
-        for li in sorted(set(cap_link.tolist())):
-            sel = np.nonzero(cap_link == li)[0]
-            p, n, ci = union_surface_points(a[sel], b[sel], r[sel], n_pool, rng)
-            pool_p.append(p)
-            pool_n.append(n)
-            pool_l.append(np.full(len(p), li))
-            # union area: each capsule's area times the fraction of its samples on the union surface
-            areas.append(
-                float(
-                    sum(
-                        col.capsule_area(a[k], b[k], r[k]) * np.sum(ci == m) / n_pool
-                        for m, k in enumerate(sel)
-                    )
-                )
-            )
-        area_w = np.asarray(areas)
-        total = self.config.num_surface_points
-        share = np.maximum(1, np.floor(total * area_w / area_w.sum()).astype(int))
-        share[np.argmax(share)] += total - share.sum()
-        sp, sn, sl = [], [], []
-        for p, n, lk, k in zip(pool_p, pool_n, pool_l, share, strict=True):
-            idx = farthest_point_indices_np(p, int(k))
-            sp.append(p[idx])
-            sn.append(n[idx])
-            sl.append(lk[idx])
-        surf_p, surf_n, surf_link, self._surf_slices, _ = _sort_by_link(
-            np.concatenate(sp), np.concatenate(sn), np.concatenate(sl)
-        )
-        # contact candidates from the same pools
-        pool_by_link = {int(lk[0]): (p, n) for p, n, lk in zip(pool_p, pool_n, pool_l, strict=True)}
-        cp, cn, cl = [], [], []
-        self.contact_region_names: list[str] = []
-        for rg in spec.contact_regions:
-            li = self._idx(rg.link, "contact region link")
-            if li not in pool_by_link:
-                raise DescriptionError(
-                    f"{self.name}: contact region {rg.name!r} on {rg.link!r}, which has no primitives"
-                )
-            p, n = pool_by_link[li]
-            d = np.asarray(rg.normal) / np.linalg.norm(rg.normal)
-            ok = n @ d >= math.cos(math.radians(rg.cone_deg))
-            if rg.bounds_min is not None:
-                ok &= (p >= np.asarray(rg.bounds_min)).all(1)
-            if rg.bounds_max is not None:
-                ok &= (p <= np.asarray(rg.bounds_max)).all(1)
-            if ok.sum() < rg.count:
-                raise DescriptionError(
-                    f"{self.name}: contact region {rg.name!r} has {int(ok.sum())} surface points, "
-                    f"fewer than count={rg.count}"
-                )
-            idx = farthest_point_indices_np(p[ok], rg.count)
-            cp.append(p[ok][idx])
-            cn.append(n[ok][idx])
-            cl.append(np.full(rg.count, li))
-            self.contact_region_names += [rg.name] * rg.count
-        if cp:
-            cand_p, cand_n, cand_link, self._cand_slices, order = _sort_by_link(
-                np.concatenate(cp), np.concatenate(cn), np.concatenate(cl)
-            )
-            self.contact_region_names = [self.contact_region_names[i] for i in order]
-        else:
-            cand_p, cand_n, cand_link, self._cand_slices = (
-                np.zeros((0, 3)),
-                np.zeros((0, 3)),
-                np.zeros(0, np.int64),
-                (),
-            )
-        # self-collision link pairs: not parent/child among collision links, not ignored
-        link_pairs = self._collision_pairs(cap_link)
-        cand_i = np.array(
-            [
-                x
-                for i, j in link_pairs
-                for x in np.nonzero(cap_link == i)[0]
-                for _ in np.nonzero(cap_link == j)[0]
-            ]
-        )
-        cand_j = np.array(
-            [
-                y
-                for i, j in link_pairs
-                for _ in np.nonzero(cap_link == i)[0]
-                for y in np.nonzero(cap_link == j)[0]
-            ]
-        )
-        near = self._cached_pairs_that_come_close(kin, cap_link, a, b, r, cand_i, cand_j)
-        pi: list[int] = []
-        pj: list[int] = []
-        gather: list[list[int]] = []
-        kept_pairs = []
-        for i, j in link_pairs:
-            start = len(pi)
-            sel = near & (cap_link[cand_i] == i) & (cap_link[cand_j] == j)
-            pi += [int(x) for x in cand_i[sel]]
-            pj += [int(y) for y in cand_j[sel]]
-            if len(pi) > start:
-                gather.append(list(range(start, len(pi))))
-                kept_pairs.append((i, j))
-        self.self_collision_pairs = [(self.link_names[i], self.link_names[j]) for i, j in kept_pairs]
-        width = max((len(g) for g in gather), default=1)
-        pad = len(pi)  # index of the +inf column
-        gather_arr = np.array([g + [pad] * (width - len(g)) for g in gather], dtype=np.int64).reshape(
-            -1, width
-        )
-        pair_link = np.zeros(len(pi), dtype=np.int64)  # the link pair (row) of each capsule pair
-        for row, g in enumerate(gather):
-            pair_link[g] = row
-        # capsule endpoints sorted by link for the grouped transform (a of every capsule, then b)
-        ends_h = np.concatenate([np.c_[a, np.ones(len(r))], np.c_[b - a, np.zeros(len(r))]])  # (2C, 4)
-        cap_ends, _, _, self._cap_slices, ends_order = _sort_by_link(
-            ends_h, np.zeros((2 * len(r), 3)), np.concatenate([cap_link, cap_link])
-        )
-        f64 = torch.float64
-        return _Buffers(
-            kin,
-            kp_link,
-            kp_off,
-            torch.as_tensor(cap_link, dtype=torch.long),
-            torch.as_tensor(a, dtype=f64),
-            torch.as_tensor(b, dtype=f64),
-            torch.as_tensor(r, dtype=f64),
-            torch.as_tensor(cap_ends, dtype=f64),
-            torch.as_tensor(np.argsort(ends_order, kind="stable")),
-            torch.as_tensor(surf_p, dtype=f64),
-            torch.as_tensor(surf_n, dtype=f64),
-            torch.as_tensor(surf_link),
-            torch.as_tensor(cand_p, dtype=f64),
-            torch.as_tensor(cand_n, dtype=f64),
-            torch.as_tensor(cand_link),
-            torch.as_tensor(np.array(pi, dtype=np.int64)),
-            torch.as_tensor(np.array(pj, dtype=np.int64)),
-            torch.as_tensor(gather_arr),
-            torch.as_tensor(r[np.array(pi, dtype=np.int64)] + r[np.array(pj, dtype=np.int64)], dtype=f64),
-            torch.as_tensor(pair_link),
-            self.lower.clone(),
-            self.upper.clone(),
-        )
-
-    def _cached_pairs_that_come_close(
-        self,
-        kin: KinematicBuffers,
-        cap_link: np.ndarray,
-        a: np.ndarray,
-        b: np.ndarray,
-        r: np.ndarray,
-        ci: np.ndarray,
-        cj: np.ndarray,
-    ) -> np.ndarray:
-        """:meth:`_pairs_that_come_close`, kept on disk (:mod:`synmandex.cache`, under
-        ``$SYNMANDEX_CACHE/hands``, else ``~/.cache/synmandex/hands``) keyed by every input, so a
-        hand is searched once per machine, not at every build. An unwritable cache only costs
-        the search."""
-        cfg = self.config
-        key = cache_key(
-            cfg.seed, cfg.pair_samples, cfg.pair_margin, cap_link, a, b, r, ci, cj,
-            self.lower, self.upper, self.q_open, kin, version=PAIR_CACHE_VERSION,
-        )  # fmt: skip
-        return load_or_compute_array(
-            entry_path(cache_root() / "hands", key),
-            lambda: self._pairs_that_come_close(kin, cap_link, a, b, r, ci, cj),
-            (len(ci),),
-            np.bool_,
-            write_errors="ignore",
-        ).value
-
-    def _pairs_that_come_close(
-        self,
-        kin: KinematicBuffers,
-        cap_link: np.ndarray,
-        a: np.ndarray,
-        b: np.ndarray,
-        r: np.ndarray,
-        ci: np.ndarray,
-        cj: np.ndarray,
-    ) -> np.ndarray:
-        """Mask (Pp,) of capsule pairs ``(ci, cj)`` closer than ``pair_margin`` in some sample."""
-        if self.config.pair_samples == 0 or len(ci) == 0:
-            return np.ones(len(ci), dtype=bool)
-        gen = torch.Generator().manual_seed(self.config.seed)
-        u = torch.rand(self.config.pair_samples, self.num_joints, generator=gen, dtype=torch.float64)
-        q = torch.cat([self.q_open[None], self.lower + u * (self.upper - self.lower)])  # (S + 1, J)
-        link = torch.as_tensor(cap_link)
-        ti, tj = torch.as_tensor(ci), torch.as_tensor(cj)
-        best = torch.full((len(ci),), math.inf, dtype=torch.float64)
-        q_best = q[:1].repeat(len(ci), 1)  # (Pp, J) the closest sample of every pair
-        for chunk in torch.split(q, 512):
-            T = forward_kinematics(chunk, kin)  # (S, L, 4, 4)
-            A = points_on_links(T, link, torch.as_tensor(a))  # (S, C, 3)
-            Bp = points_on_links(T, link, torch.as_tensor(b))  # (S, C, 3)
-            caps = col.Capsules(A, Bp, torch.as_tensor(r), link)
-            d_min, arg = col.capsule_pair_distance(caps, caps, ti, tj).min(dim=0)  # (Pp,) each
-            closer = d_min < best
-            best = torch.where(closer, d_min, best)
-            q_best[closer] = chunk[arg[closer]]
-        # Refine only the undecided pairs: kept ones are kept anyway, and a pair more than three
-        # margins apart at its closest sample does not close that gap by local descent.
-        m = self.config.pair_margin
-        todo = torch.nonzero((best >= m) & (best < 3 * m)).flatten()
-        if len(todo):
-            refined = self._refine_pair_distance(kin, link, a, b, r, ti[todo], tj[todo], q_best[todo])
-            best[todo] = torch.minimum(best[todo], refined)
-        mask: np.ndarray = (best < self.config.pair_margin).numpy()
-        return mask
-
-    def _refine_pair_distance(
-        self,
-        kin: KinematicBuffers,
-        link: torch.Tensor,
-        a: np.ndarray,
-        b: np.ndarray,
-        r: np.ndarray,
-        ti: torch.Tensor,
-        tj: torch.Tensor,
-        q0: torch.Tensor,
-        steps: int = 40,
-    ) -> torch.Tensor:
-        """Smallest distance (Pp,) of each capsule pair found by descending from ``q0 (Pp, J)``.
-
-        Projected gradient descent (Adam, joint limits by clamping) on each pair's own
-        distance, one configuration per pair, so pairs that come close only in a corner of
-        the joint space the samples missed are still found.
-        """
-        q = q0.clone().requires_grad_(True)
-        opt = torch.optim.Adam([q], lr=0.05)
-        rows = torch.arange(len(ti))
-        best = torch.full((len(ti),), math.inf, dtype=torch.float64)
-        a_t, b_t, r_t = torch.as_tensor(a), torch.as_tensor(b), torch.as_tensor(r)
-        for _ in range(steps):
-            T = forward_kinematics(q, kin)  # (Pp, L, 4, 4)
-            A = points_on_links(T, link, a_t)  # (Pp, C, 3)
-            Bp = points_on_links(T, link, b_t)
-            d = col.capsule_capsule_distance(
-                A[rows, ti], Bp[rows, ti], r_t[ti], A[rows, tj], Bp[rows, tj], r_t[tj]
-            )
-            best = torch.minimum(best, d.detach())  # (Pp,)
-            opt.zero_grad()
-            torch.autograd.backward(d.sum())
-            opt.step()
-            with torch.no_grad():
-                q.copy_(torch.maximum(torch.minimum(q, self.upper), self.lower))
-        return best
-
-    def _collision_pairs(self, cap_link: np.ndarray) -> list[tuple[int, int]]:
-        has = set(cap_link.tolist())
-        parent = self._buffers_parent()
-
-        def collision_parent(i: int) -> int:
-            p = parent[i]
-            while p >= 0 and p not in has:
-                p = parent[p]
-            return p
-
-        ignore = set()
-        for a_name, b_name in self.spec.self_collision_ignore:
-            a_i, b_i = (
-                self._idx(a_name, "self_collision_ignore link"),
-                self._idx(b_name, "self_collision_ignore link"),
-            )
-            ignore.add((min(a_i, b_i), max(a_i, b_i)))
-        links = sorted(has)
-        out = []
-        for x in range(len(links)):
-            for y in range(x + 1, len(links)):
-                i, j = links[x], links[y]
-                if collision_parent(i) == j or collision_parent(j) == i or (i, j) in ignore:
-                    continue
-                out.append((i, j))
-        return out
-
-    def _buffers_parent(self) -> tuple[int, ...]:
-        idx = {n: i for i, n in enumerate(self.link_names)}
-        parent = [-1] * len(self.link_names)
-        for j in self.tree.joints:
-            parent[idx[j.child]] = idx[j.parent]
-        return tuple(parent)
-
-    def _buf(self, like: torch.Tensor) -> _Buffers:
+    def _buf(self, like: torch.Tensor) -> HandBuffers:
+        """The buffers in ``like``'s device and dtype (cast once per device/dtype)."""
         key = (str(like.device), like.dtype)
         if key not in self._cache:
-            b = self._buffers64
-
-            def f(t: torch.Tensor) -> torch.Tensor:
-                return (
-                    t.to(device=like.device, dtype=like.dtype) if t.is_floating_point() else t.to(like.device)
-                )
-
             with torch.inference_mode(False):  # normal tensors even when first called in inference mode
-                self._cache[key] = _Buffers(b.kin.to(like.device, like.dtype), *(f(t) for t in b[1:]))
+                self._cache[key] = self._buffers64.to(like.device, like.dtype)
         return self._cache[key]
 
     def _fused_arrays(self, like: torch.Tensor) -> _FusedArrays:
@@ -611,7 +274,7 @@ class HandModel:
         """
         cap_link = self._buffers64.cap_link
         has = set(cap_link.tolist())
-        parent = self._buffers_parent()
+        parent = link_parents(self.tree, self.link_names)
         carriers = set()
         for tip in self.fingertip_index:
             lk = tip
