@@ -11,7 +11,7 @@ rad) with :class:`JointLimitError`; ``"clamp"`` clamps (gradient zero outside); 
 evaluates the kinematics as given (for optimisers that penalise limits themselves).
 
 The buffers are built by :mod:`synmandex.hands.build` (self-collision pairs:
-:mod:`synmandex.hands.pairs`);
+:mod:`synmandex.hands.pairs`), the query kernels chosen by :mod:`synmandex.hands.backend`;
 the config and the records the queries return live in :mod:`synmandex.hands.config` and
 :mod:`synmandex.hands.records` and are re-exported here. The file is over 500 lines because
 it is the one class: each query is a short method over those modules' kernels, and
@@ -23,7 +23,7 @@ from __future__ import annotations
 import copy
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, NamedTuple
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import torch
@@ -31,6 +31,7 @@ import torch
 from synmandex.errors import ConfigError, DescriptionError, ShapeError
 from synmandex.hands import collision as col
 from synmandex.hands import fused
+from synmandex.hands.backend import FusedArrays, fused_arrays, runs_fused
 from synmandex.hands.build import HandBuffers, build_hand, find_link
 from synmandex.hands.config import HandConfig as HandConfig
 from synmandex.hands.description import KinematicTree, parse_mjcf, parse_urdf
@@ -56,13 +57,6 @@ from synmandex.hands.spec import HandSpec, load_hand_spec
 
 if TYPE_CHECKING:
     from synmandex.hands.vendor_meshes import MeshPenetration, VendorMeshes
-
-
-class _FusedArrays(NamedTuple):
-    fk: fused.FKArrays
-    surf_rows: np.ndarray  # (S, 3) int64 (link, start, stop)
-    cand_rows: np.ndarray
-    cap_d: torch.Tensor  # (C, 3) capsule axes b - a in their link's frame
 
 
 class HandModel:
@@ -119,7 +113,7 @@ class HandModel:
         self.contact_region_names = layout.contact_region_names
         self.self_collision_pairs = layout.self_collision_pairs
         self._cache: dict[tuple[str, torch.dtype], HandBuffers] = {}
-        self._fused_cache: dict[torch.dtype, _FusedArrays] = {}
+        self._fused_cache: dict[torch.dtype, FusedArrays] = {}
         self.vendor_meshes: VendorMeshes | None = None
 
     # ------------------------------------------------------------------ construction
@@ -150,28 +144,16 @@ class HandModel:
                 self._cache[key] = self._buffers64.to(like.device, like.dtype)
         return self._cache[key]
 
-    def _fused_arrays(self, like: torch.Tensor) -> _FusedArrays:
+    def _fused_arrays(self, like: torch.Tensor) -> FusedArrays:
         """The numpy buffers of the fused kernels in ``like``'s dtype (built once per dtype)."""
         key = like.dtype
         if key not in self._fused_cache:
-            b = self._buf(like)
-            with torch.inference_mode(False):
-                self._fused_cache[key] = _FusedArrays(
-                    fused.fk_arrays(b.kin, b.kp_link, b.kp_offset),
-                    fused.slice_rows(self._surf_slices),
-                    fused.slice_rows(self._cand_slices),
-                    (b.cap_b - b.cap_a).contiguous(),
-                )
+            self._fused_cache[key] = fused_arrays(self._buf(like), self._surf_slices, self._cand_slices)
         return self._fused_cache[key]
 
     def _fused(self, x: torch.Tensor) -> bool:
         """Whether a query on ``x`` runs the fused numba kernels (``config.kernels``, CPU)."""
-        return (
-            self.config.kernels == "auto"
-            and x.device.type == "cpu"
-            and x.dtype in (torch.float32, torch.float64)
-            and fused.available()
-        )
+        return runs_fused(self.config.kernels, x)
 
     # ------------------------------------------------------------------ geometry records
     def capsule_geometry(self, like: torch.Tensor | None = None) -> CapsuleGeometry:
