@@ -1,14 +1,16 @@
-"""Validated configs of the human stage (light: no torch, so the command line can show defaults)."""
+"""Validated configs of the human stage: keypoint fitting (:class:`FitConfig`) and grasp synthesis
+(:class:`SynthConfig`). Light (no torch, no numpy at import), so the command line can show defaults.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 from typing import Literal
 
-from synmandex.config import Config, require_non_negative, require_positive
+from synmandex.config import Config, require_in_range, require_non_negative, require_positive
 from synmandex.errors import ConfigError
 
-__all__ = ["FitConfig", "ShapeLevel"]
+__all__ = ["FitConfig", "ShapeLevel", "SynthConfig"]
 
 ShapeLevel = Literal["none", "scale", "digit", "bone"]
 
@@ -76,3 +78,92 @@ class FitConfig(Config):
             raise ConfigError(
                 f"shape_sharing must be per_frame or shared, got shape_sharing={self.shape_sharing!r}"
             )
+
+
+@dataclasses.dataclass(frozen=True)
+class SynthConfig(Config):
+    """Settings of :func:`~synmandex.human.synthesis.synthesize_grasps`.
+
+    Attributes:
+        oversample: candidates drawn per missing grasp (failures are rejected).
+        rounds: draws of single-hand candidates at most (each for the shortfall).
+        types: restrict to these single-hand types (empty: all that suit the object).
+        bimanual_fraction: share of grasps that are two-hand patterns where the object allows.
+        max_penetration_m: accepted skin penetration into the object.
+        close_tol_m: penetration at which a digit stops closing (and the approach stops).
+        contact_m: a digit or the palm touches when its skin is within this of the surface.
+        close_levels: levels of the per-digit closing ladder; ``bisect_steps`` refinements.
+        close_beyond: path parameter at which a non-free digit stops closing without contact
+            (1 = the type's closed target, 2 = as far again along the synergy, clamped).
+        require_opposition: reject grasps below their type's ``MIN_OPPOSITION``.
+        posture: use of the posture prior (:mod:`synmandex.human.posture`): ``"rank"`` keeps,
+            of the candidates that pass every check, the ones with the lowest Mahalanobis
+            distance (the most human-like finger postures) instead of the first drawn;
+            ``"reject"`` also drops every grasp outside its ``posture_level`` region (few
+            synthesised grasps are inside it: the real frames are free hand motion, not
+            grasps; BENCHMARKS.md); ``"off"`` ignores it.
+        posture_path: posture prior JSON ('' = the shipped one, or the limits fallback).
+        pregrasp_posture: ``"project"`` moves a pre-grasp's joints outside the posture prior's
+            ``posture_level`` region onto its boundary (along the ray to the prior's mean: the
+            hand relaxes toward the real frames' average posture; the pre-grasp touches
+            nothing, so no contact is lost, and it is checked for penetration afterwards);
+            ``"off"`` keeps ``start + pre_close (grasp - start)``.
+        table: ``"stable"``: the object rests on a table in its most probable stable pose
+            (``obj.stable_poses[0]``); ``"frame"``: upright as its frame has it (z up), the
+            table at its lowest point. Grasps are stored in the object frame either way.
+        min_wrap_flex_deg: least MCP + PIP + DIP flexion of a wrap type's finger in contact.
+        wrap_roll_deg: roll of the hand about the approach normal for diameter wraps, away from
+            fingers straight across the part's long axis (positive: toward the thumb for a
+            right hand; mirrored for a left one), so the part lies obliquely across the palm.
+        forearm_m, wrist_clear_m: the wrist and a point ``forearm_m`` behind it (-x of the
+            wrist) must be ``wrist_clear_m`` above the table (the arm comes from above or the
+            side), at the grasp and the pre-grasp.
+        backoff_m: pre-grasp back-off along the approach (0.2 s at 0.25 m/s).
+        pre_close: pre-grasp joints = start + pre_close (grasp - start), start = the digit path start.
+        shape_scale_std: std of the log hand size drawn per grasp (other shape terms zero).
+        seed: generator seed.
+    """
+
+    oversample: int = 4
+    rounds: int = 2
+    types: tuple[str, ...] = ()
+    bimanual_fraction: float = 0.25
+    max_penetration_m: float = 0.002
+    close_tol_m: float = 0.0012
+    contact_m: float = 0.004
+    close_levels: int = 11
+    bisect_steps: int = 4
+    close_beyond: float = 2.0
+    require_opposition: bool = True
+    posture: Literal["rank", "reject", "off"] = "rank"
+    posture_level: float = 0.95
+    posture_path: str = ""
+    pregrasp_posture: Literal["project", "off"] = "project"
+    table: Literal["stable", "frame"] = "stable"
+    min_wrap_flex_deg: float = 45.0
+    wrap_roll_deg: float = 0.0
+    forearm_m: float = 0.15
+    wrist_clear_m: float = 0.02
+    backoff_m: float = 0.05
+    pre_close: float = 0.3
+    shape_scale_std: float = 0.06
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        require_positive("oversample", self.oversample)
+        require_positive("rounds", self.rounds)
+        from synmandex.human.taxonomy import grasp_type  # numpy: kept off the CLI's start-up
+
+        for t in self.types:
+            grasp_type(t)
+        require_in_range("bimanual_fraction", self.bimanual_fraction, 0.0, 1.0)
+        require_positive("max_penetration_m", self.max_penetration_m)
+        require_positive("close_tol_m", self.close_tol_m)
+        require_positive("contact_m", self.contact_m)
+        require_positive("close_levels", self.close_levels)
+        require_in_range("close_beyond", self.close_beyond, 1.0, 3.0)
+        require_in_range("posture_level", self.posture_level, 0.5, 0.9999)
+        require_positive("forearm_m", self.forearm_m)
+        require_positive("backoff_m", self.backoff_m)
+        require_in_range("pre_close", self.pre_close, 0.0, 1.0)
+        require_in_range("shape_scale_std", self.shape_scale_std, 0.0, 0.3)
