@@ -1,7 +1,7 @@
 """Training data of the prior: grasp-set folders, the instance split and the shipped checkpoint.
 
 A **data folder** is what ``synmandex human synthesize --out DIR`` writes (one
-``<object>.npz/.json`` :class:`~synmandex.human.synthesis.HumanGraspSet` per object, plus
+``<object>.npz/.json`` :class:`~synmandex.human.grasp_set.HumanGraspSet` per object, plus
 ``summary.json``), or what :func:`synmandex.human.prior.grab.save_grab_grasps` writes from
 GRAB-style sequences. Every set's ``object_name`` (a library name or a mesh path) is
 prepared (through the objects cache) for its surface points.
@@ -19,8 +19,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 from synmandex.errors import AssetNotFoundError, DatasetError, ShapeError
+from synmandex.human.grasp_set import HumanGraspSet, load_grasp_set
 from synmandex.human.prior.model import PriorData
-from synmandex.human.synthesis import HumanGraspSet, load_grasp_set
 from synmandex.objects.manifest import Manifest
 
 #: File name of the shipped checkpoint inside ``synmandex/human/prior/data``.

@@ -20,9 +20,9 @@ import torch
 
 from synmandex.errors import ShapeError
 from synmandex.geometry import quat_to_matrix
+from synmandex.human.grasp_set import HumanGraspSet
 from synmandex.human.hand_model import HumanHand
 from synmandex.human.prior.pregrasp import HandParams, _assemble
-from synmandex.human.synthesis import HumanGraspSet
 from synmandex.objects import PreparedObject
 
 

@@ -238,7 +238,7 @@ def save_grab_grasps(
 ) -> list[Path]:
     """Fit the human hand to the pre-contact (and contact) frames and write grasp sets.
 
-    One :class:`~synmandex.human.synthesis.HumanGraspSet` per object mesh, in the layout of
+    One :class:`~synmandex.human.grasp_set.HumanGraspSet` per object mesh, in the layout of
     ``synmandex human synthesize``, so ``synmandex prior train --data OUT_DIR`` trains on
     them. Each hand that touches the object gives a row (``pattern`` ``"single"``): the
     pre-grasp is the fit at the pre-contact frame, the grasp the fit at first contact; the
@@ -249,8 +249,8 @@ def save_grab_grasps(
         The written ``.npz`` paths.
     """
     from synmandex.human.fitting import FitConfig, fit_keypoints
+    from synmandex.human.grasp_set import HumanGraspSet, save_grasp_set
     from synmandex.human.hand_model import HumanHand
-    from synmandex.human.synthesis import HumanGraspSet, save_grasp_set
     from synmandex.human.taxonomy import GRASP_TYPES
 
     cfg = config or GrabConfig()
