@@ -52,8 +52,8 @@ class HumanGraspSet:
         pair: (N,) int, the row of the other hand of a bimanual grasp, -1 for single-hand.
         part: N names of the targeted part.
         penetration_m: (N,) deepest penetration of the grasp's skin into the object (the
-            capsule-axis bound of :func:`~synmandex.human.synthesis._skin_wrist`; the table
-            is checked but not stored).
+            capsule-axis bound of :func:`~synmandex.human.contact.skin_wrist`; the table is
+            checked but not stored).
         contacts: (N, 6) bool, ``CONTACT_NAMES`` (thumb, index, middle, ring, pinky, palm).
         dof_names, shape_names: column names.
     """

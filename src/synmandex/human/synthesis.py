@@ -28,7 +28,7 @@ batched over B candidates, one seeded ``torch.Generator``):
    contacts (digit or palm skin within ``contact_m``); curled fingers for power types; the
    type's thumb opposition (:func:`thumb_opposition`); wrist and forearm above the table.
    Penetration and contact are measured per capsule as ``r - sdf(c)`` at 9 points ``c`` along
-   its axis (an upper bound on the depth of any skin point; see :func:`_skin_wrist`).
+   its axis (an upper bound on the depth of any skin point; see :func:`~synmandex.human.contact.skin_wrist`).
 6. **Pre-grasp** (the frame 0.2 s before contact): wrist backed off ``backoff_m`` along the
    approach (-z of the wrist), joints ``start + pre_close (grasp - start)`` with ``start`` the
    pre-shape (or the flat pose for a digit that had to open), projected into the posture
@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -51,13 +50,28 @@ import torch
 from synmandex.errors import ShapeError
 from synmandex.human import anthropometry as anth
 from synmandex.human.config import SynthConfig as SynthConfig
+from synmandex.human.contact import AXIS_SAMPLES as AXIS_SAMPLES
+from synmandex.human.contact import CONTACT_NAMES as CONTACT_NAMES
+from synmandex.human.contact import THUMB_DISTAL as THUMB_DISTAL
+from synmandex.human.contact import Table as Table
+from synmandex.human.contact import (
+    arm_clear,
+    axis_radii,
+    group_min,
+    scene_sdf,
+    skin_wrist,
+    to_object,
+)
+from synmandex.human.contact import contact_rule as contact_rule
+from synmandex.human.contact import table_frame as table_frame
+from synmandex.human.contact import thumb_opposition as thumb_opposition
 from synmandex.human.grasp_set import FORMAT_VERSION as FORMAT_VERSION
 from synmandex.human.grasp_set import HumanGraspSet as HumanGraspSet
 from synmandex.human.grasp_set import load_grasp_set as load_grasp_set
 from synmandex.human.grasp_set import prior_feature_names as prior_feature_names
 from synmandex.human.grasp_set import save_grasp_set as save_grasp_set
 from synmandex.human.grasp_set import to_prior_data as to_prior_data
-from synmandex.human.hand_model import HumanHand, HumanHandFK
+from synmandex.human.hand_model import HumanHand
 from synmandex.human.posture import PosturePrior, default_posture_prior
 from synmandex.human.skin import capsule_sdf, capsule_surface_points
 from synmandex.human.taxonomy import (
@@ -68,7 +82,6 @@ from synmandex.human.taxonomy import (
     GRASP_TYPES,
     MIN_OPPOSITION,
     TYPE_NAMES,
-    GraspType,
     choose_types,
 )
 from synmandex.objects import FunctionalPart, PreparedObject
@@ -87,7 +100,6 @@ __all__ = [
     "to_prior_data",
 ]
 
-CONTACT_NAMES: tuple[str, ...] = tuple(FINGER_GROUPS)
 #: A target: a part, a grasp type and an optional (P,) mask over the surface samples.
 Spec = tuple[FunctionalPart, str, "np.ndarray | None"]
 
@@ -106,70 +118,6 @@ def _wrist_frames(n: torch.Tensor, x_hint: torch.Tensor) -> torch.Tensor:
 
 
 _DOF_IDX = {n: i for i, n in enumerate(anth.DOF_NAMES)}
-#: Capsule index of the thumb's distal phalanx (``HumanHand.capsule_names``).
-THUMB_DISTAL = 2
-AXIS_SAMPLES = 9  # spheres per capsule axis for the penetration and contact tests
-
-
-def _skin_wrist(hand: HumanHand, pose: torch.Tensor, shape: torch.Tensor) -> tuple[HumanHandFK, torch.Tensor]:
-    """FK in the wrist frame and sphere centres on the capsule axes, (B, C * AXIS_SAMPLES, 3).
-
-    A capsule penetrates an object by ``max(0, r - sdf(c))`` over its axis points ``c``: as
-    the SDF is 1-Lipschitz this bounds the depth of every point of its skin (up to the axis
-    sampling), unlike a sparse sample of skin points, which can miss the deepest one.
-    """
-    fk = hand.forward(pose, shape)
-    caps = hand.capsules(fk)
-    t = torch.linspace(0.0, 1.0, AXIS_SAMPLES, dtype=pose.dtype)  # (Q,)
-    c = caps.a[:, :, None] + t[None, None, :, None] * (caps.b - caps.a)[:, :, None]  # (B, C, Q, 3)
-    return fk, c.reshape(c.shape[0], -1, 3)
-
-
-def _radii(hand: HumanHand, shape: torch.Tensor) -> torch.Tensor:
-    """(B, C * AXIS_SAMPLES) capsule radius of every axis point."""
-    fk = hand.forward(hand.zero_pose(shape.shape[0], shape.dtype), shape)
-    return hand.capsules(fk).radius.repeat_interleave(AXIS_SAMPLES, dim=1)
-
-
-def _group_min(d: torch.Tensor, n_caps: int) -> torch.Tensor:
-    """(..., C * Q) signed distances -> (..., 6) minimum per contact group."""
-    per_cap = d.reshape(*d.shape[:-1], n_caps, -1).amin(-1)  # (..., C)
-    return torch.stack([per_cap[..., list(idx)].amin(-1) for idx in FINGER_GROUPS.values()], dim=-1)
-
-
-def _sdf(obj: PreparedObject, p: torch.Tensor) -> torch.Tensor:
-    """Object SDF at (B, P, 3) points -> (B, P)."""
-    return obj.sdf.query(p).sdf
-
-
-def table_frame(obj: PreparedObject, mode: str = "stable") -> tuple[torch.Tensor, float]:
-    """The table under the object, in the object frame: unit ``up`` (3,) and offset ``h0`` such
-    that a point's height above the table is ``p . up + h0``.
-
-    ``"stable"``: the object rests in ``obj.stable_poses[0]`` (``up = R^T e_z``, ``h0 = t_z`` of
-    ``T_table_object``); ``"frame"`` (or no stable pose): z up, the table at the lowest mesh point.
-    """
-    if mode == "stable" and obj.stable_poses:
-        T = np.asarray(obj.stable_poses[0].T_table_object, dtype=np.float64)
-        up = T[2, :3]  # (R^T e_z) = third row of R
-        verts = np.asarray(obj.mesh.vertices, dtype=np.float64)
-        h0 = -float((verts @ up).min())  # the lowest vertex touches the table
-        return torch.tensor(up / np.linalg.norm(up), dtype=torch.float32), h0
-    return torch.tensor([0.0, 0.0, 1.0]), -float(obj.mesh.bounds[0][2])
-
-
-Table = tuple[torch.Tensor, float]
-
-
-def _scene_sdf(obj: PreparedObject, table: Table, p: torch.Tensor) -> torch.Tensor:
-    """Distance to the object or the table under it, (B, P): the hand may touch neither."""
-    up, h0 = table
-    return torch.minimum(obj.sdf.query(p).sdf, p @ up.to(p.dtype) + h0)
-
-
-def _to_object(R: torch.Tensor, t: torch.Tensor, p_wrist: torch.Tensor) -> torch.Tensor:
-    """(B, 3, 3), (B, 3), (B, P, 3) -> (B, P, 3) object-frame points."""
-    return torch.einsum("bij,bpj->bpi", R, p_wrist) + t[:, None, :]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -197,8 +145,8 @@ def _place_and_close(
     n_caps = len(hand.capsule_names)
 
     # Approach ladder with the pre-shape: the anchor goes to p + d n.
-    fk0, pts0 = _skin_wrist(hand, q0, cand.shape)
-    rad = _radii(hand, cand.shape)  # (B, P)
+    fk0, pts0 = skin_wrist(hand, q0, cand.shape)
+    rad = axis_radii(hand, cand.shape)  # (B, P)
     kp0 = fk0.keypoints  # (B, 21, 3)
     palm_c = kp0[:, [0, 5, 9, 13, 17]].mean(1)  # (B, 3)
     tips = {"thumb": 4, "index": 8, "middle": 12, "ring": 16, "pinky": 20}
@@ -226,17 +174,17 @@ def _place_and_close(
     # close around it instead of being pinned flat against the surface by the palm.
     q_app = torch.zeros_like(q0)  # (B, D)
     q_app[:, list(DOF_GROUPS["thumb"])] = q0[:, list(DOF_GROUPS["thumb"])]
-    _, pts_flat = _skin_wrist(hand, q_app, cand.shape)
+    _, pts_flat = skin_wrist(hand, q_app, cand.shape)
     pts_app = torch.where(is_palm[:, None, None], pts_flat, pts0)  # (B, P, 3)
 
     def approach_pen(d: torch.Tensor) -> torch.Tensor:
         """(B, M) offsets along n -> (B, M) deepest penetration of the approaching hand."""
         M = d.shape[1]
         t_lad = t_base[:, None] + d[..., None] * cand.n[:, None]  # (B, M, 3)
-        p_obj = _to_object(
+        p_obj = to_object(
             cand.R.repeat_interleave(M, 0), t_lad.reshape(-1, 3), pts_app.repeat_interleave(M, 0)
         )  # (B * M, P, 3)
-        return torch.relu(rad.repeat_interleave(M, 0) - _scene_sdf(obj, table, p_obj)).amax(-1).reshape(B, M)
+        return torch.relu(rad.repeat_interleave(M, 0) - scene_sdf(obj, table, p_obj)).amax(-1).reshape(B, M)
 
     free = approach_pen(d_lad[None].expand(B, -1)) <= cfg.close_tol_m  # (B, Ld)
     first = torch.where(free.any(1), free.float().argmax(1), torch.full((B,), Ld - 1))  # (B,)
@@ -274,9 +222,9 @@ def _place_and_close(
     def digit_pen(q: torch.Tensor) -> torch.Tensor:
         """(M, D) poses for candidates repeated M / B times -> (M, 5) penetration per digit."""
         rep = q.shape[0] // B
-        _, pts = _skin_wrist(hand, q, cand.shape.repeat(rep, 1))
-        dist = _scene_sdf(
-            obj, table, _to_object(cand.R.repeat(rep, 1, 1), t_wrist.repeat(rep, 1), pts)
+        _, pts = skin_wrist(hand, q, cand.shape.repeat(rep, 1))
+        dist = scene_sdf(
+            obj, table, to_object(cand.R.repeat(rep, 1, 1), t_wrist.repeat(rep, 1), pts)
         )  # (M, P)
         per_cap = torch.relu(rad.repeat(rep, 1) - dist).reshape(dist.shape[0], n_caps, -1).amax(-1)  # (M, C)
         return torch.stack([per_cap[:, list(c)].amax(-1) for c in digit_caps], dim=-1)  # (M, 5)
@@ -325,13 +273,13 @@ def _place_and_close(
     T = torch.eye(4).repeat(B, 1, 1)
     T[:, :3, :3] = cand.R
     T[:, :3, 3] = t_wrist
-    fk, pts = _skin_wrist(hand, q, cand.shape)
-    p_final = _to_object(cand.R, t_wrist, pts)  # (B, P, 3)
-    dist = _sdf(obj, p_final) - rad  # (B, P) skin-to-object distance (contacts)
+    fk, pts = skin_wrist(hand, q, cand.shape)
+    p_final = to_object(cand.R, t_wrist, pts)  # (B, P, 3)
+    dist = obj.sdf.query(p_final).sdf - rad  # (B, P) skin-to-object distance (contacts)
     penetration = torch.relu(-dist).amax(-1)  # (B,) into the object
-    into_table = torch.relu(rad - _scene_sdf(obj, table, p_final)).amax(-1)  # (B,) object or table
-    contacts = _group_min(dist, n_caps) <= cfg.contact_m  # (B, 6)
-    kp = _to_object(cand.R, t_wrist, fk.keypoints)  # (B, 21, 3)
+    into_table = torch.relu(rad - scene_sdf(obj, table, p_final)).amax(-1)  # (B,) object or table
+    contacts = group_min(dist, n_caps) <= cfg.contact_m  # (B, 6)
+    kp = to_object(cand.R, t_wrist, fk.keypoints)  # (B, 21, 3)
     tip_contact = dist.reshape(B, n_caps, -1)[:, THUMB_DISTAL].amin(-1) <= cfg.contact_m  # (B,)
     rules = [t.opposition for t in types]
     opposition = thumb_opposition(obj, kp, contacts, rules, cand.n, tip_contact)  # (B,)
@@ -361,15 +309,15 @@ def _place_and_close(
     if cfg.pregrasp_posture == "project":  # off the object: a relaxed, human-like finger posture
         q_pre = cfg_posture(cfg).project(q_pre.double(), cfg.posture_level).to(q_pre.dtype)
     t_pre = t_wrist + cfg.backoff_m * cand.n
-    fk_pre, pts_pre = _skin_wrist(hand, q_pre, cand.shape)
-    pen_pre = torch.relu(rad - _scene_sdf(obj, table, _to_object(cand.R, t_pre, pts_pre))).amax(-1)
+    fk_pre, pts_pre = skin_wrist(hand, q_pre, cand.shape)
+    pen_pre = torch.relu(rad - scene_sdf(obj, table, to_object(cand.R, t_pre, pts_pre))).amax(-1)
     fails["pregrasp"] = pen_pre > cfg.max_penetration_m
     # The arm comes from above or the side: wrist and a forearm point behind it above the table.
-    fails["arm"] = ~(_arm_clear(table, cand.R, t_wrist, cfg) & _arm_clear(table, cand.R, t_pre, cfg))
+    fails["arm"] = ~(arm_clear(table, cand.R, t_wrist, cfg) & arm_clear(table, cand.R, t_pre, cfg))
     ok = ~torch.stack(list(fails.values())).any(0)  # (B,)
     T_pre = T.clone()
     T_pre[:, :3, 3] = t_pre
-    kp_pre = _to_object(cand.R, t_pre, fk_pre.keypoints)
+    kp_pre = to_object(cand.R, t_pre, fk_pre.keypoints)
     return {
         "ok": ok,
         "fails": fails,
@@ -400,19 +348,6 @@ def cfg_posture(cfg: SynthConfig) -> PosturePrior:
     return _POSTURE[key]
 
 
-def contact_rule(t: GraspType, c: list[bool]) -> bool:
-    """Whether contacts ``c`` (thumb, index, middle, ring, pinky, palm) satisfy type ``t``:
-    its active digits touch, at least ``min_fingers`` of the four fingers touch and, for
-    ``thumb_or_palm``, the thumb or the palm."""
-    names = list(CONTACT_NAMES)
-    ok = all(c[names.index(a)] for a in t.active) and sum(c[1:5]) >= t.min_fingers
-    if t.thumb_or_palm:
-        ok &= bool(c[0] or c[5])
-    return bool(ok)
-
-
-#: Keypoints of the fingertips.
-_TIPS = (8, 12, 16, 20)
 #: Pose columns of the MCP, PIP and DIP flexion of index, middle, ring and little finger.
 _FINGER_FLEX = [
     i
@@ -420,68 +355,6 @@ _FINGER_FLEX = [
     for j in ("mcp", "pip", "dip")
     for i in [_DOF_IDX[f"{f}_{j}_flex"]]
 ]
-
-
-def thumb_opposition(
-    obj: PreparedObject,
-    kp_object: torch.Tensor,
-    contacts: torch.Tensor,
-    rules: Sequence[str],
-    n_palm: torch.Tensor | None = None,
-    thumb_tip_contact: torch.Tensor | None = None,
-) -> torch.Tensor:
-    """(B,) thumb opposition: ``-n_thumb . n_other`` of object surface normals.
-
-    ``n_thumb`` is the SDF gradient (outward normal of the nearest surface) at the thumb tip.
-    ``"pads"``: ``n_other`` is the normalised mean of the gradients at the tips of the fingers
-    in contact (1: the thumb pad pushes straight against the finger pads, antipodal; 0: at
-    right angles; -1: from the same side). ``"across"`` and ``"none"``: ``n_other`` is the
-    palm's approach normal ``n_palm`` (the outward normal the palm was put against; without it
-    the wrist's -z is used, from the keypoints: palm normal = -(wrist->index MCP x
-    wrist->pinky MCP) orientation-free, so pass ``n_palm`` when it is known); a thumb lying
-    beside the palm on the same face gives -1, one pressing from the far side 1. -1 where the
-    thumb (or, for ``"pads"``, every finger) is off the object.
-
-    Args:
-        obj: the prepared object.
-        kp_object: (B, 21, 3) keypoints, object frame.
-        contacts: (B, 6) bool, ``CONTACT_NAMES``.
-        rules: B opposition rules (``GraspType.opposition``).
-        n_palm: (B, 3) outward surface normal under the palm (the approach normal).
-        thumb_tip_contact: (B,) bool, the thumb's distal phalanx touches; without it the
-            thumb's contact group (``contacts[:, 0]``) is used.
-    """
-    B = kp_object.shape[0]
-    tips = kp_object[:, list(_TIPS)]  # (B, 4, 3)
-    pts = torch.cat([kp_object[:, 4:5], tips], dim=1)  # (B, 5, 3)
-    g = obj.sdf.query(pts).grad  # (B, 5, 3)
-    g = g / g.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-    w = contacts[:, 1:5].float()  # (B, 4)
-    n_f = (g[:, 1:] * w[..., None]).sum(1)  # (B, 3)
-    if n_palm is None:
-        a = kp_object[:, 5] - kp_object[:, 0]
-        b = kp_object[:, 17] - kp_object[:, 0]
-        n_palm = torch.linalg.cross(a, b)  # (B, 3); sign fixed below by the palm's side
-        palm_c = kp_object[:, [0, 5, 9, 13, 17]].mean(1)
-        g_p = obj.sdf.query(palm_c[:, None]).grad[:, 0]
-        n_palm = torch.where(((n_palm * g_p).sum(-1) < 0)[:, None], -n_palm, n_palm)
-    pads = torch.tensor([r == "pads" for r in rules])  # (B,)
-    n_o = torch.where(pads[:, None], n_f, n_palm.to(n_f.dtype))
-    n_o = n_o / n_o.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-    opp = -(g[:, 0] * n_o).sum(-1)  # (B,)
-    thumb = contacts[:, 0] if thumb_tip_contact is None else thumb_tip_contact
-    valid = thumb & ((w.sum(1) > 0) | ~pads)
-    return torch.where(valid, opp, torch.full((B,), -1.0))
-
-
-def _arm_clear(table: Table, R: torch.Tensor, t: torch.Tensor, cfg: SynthConfig) -> torch.Tensor:
-    """(B,) True where the wrist and a point ``forearm_m`` behind it (along -x of the wrist) lie
-    at least ``wrist_clear_m`` above the table: the arm comes from above or the side."""
-    up, h0 = table
-    elbow = t - cfg.forearm_m * R[:, :, 0]  # (B, 3)
-    h_w = t @ up + h0
-    h_e = elbow @ up + h0
-    return (h_w >= cfg.wrist_clear_m) & (h_e >= cfg.wrist_clear_m)
 
 
 # ---------------------------------------------------------------------------------------
@@ -745,7 +618,7 @@ def _hands_apart(right: HumanHand, r_r: dict[str, Any], r_l: dict[str, Any]) -> 
 
     def obj_caps(res: dict[str, Any]) -> Capsules:
         c = res["caps_obj"]
-        return Capsules(_to_object(res["R"], res["t"], c.a), _to_object(res["R"], res["t"], c.b), c.radius)
+        return Capsules(to_object(res["R"], res["t"], c.a), to_object(res["R"], res["t"], c.b), c.radius)
 
     cr, cl = obj_caps(r_r), obj_caps(r_l)
     cfg = right.config

@@ -32,7 +32,7 @@ __all__ = [
 Anchor = Literal["palm", "tips"]
 Approach = Literal["side", "top", "any"]
 Opposition = Literal["pads", "across", "none"]
-#: Least thumb opposition (:func:`~synmandex.human.synthesis.thumb_opposition`) a grasp of each
+#: Least thumb opposition (:func:`~synmandex.human.contact.thumb_opposition`) a grasp of each
 #: opposition rule must reach: the thumb's contact normal at least 120 degrees from the
 #: fingers' (pads); at least 60 degrees from the palm's approach normal (across: the thumb
 #: presses from another side than the palm, not lying beside it).
@@ -106,7 +106,7 @@ class GraspType:
         opposition: ``"pads"``: the thumb tip faces the active fingertips across the object
             (pinch, tripod, sphere and disk types); ``"across"``: the thumb lies across the
             object from the fingers (wraps); ``"none"``: no rule (hook, lateral pinch). See
-            :func:`~synmandex.human.synthesis.thumb_opposition`.
+            :func:`~synmandex.human.contact.thumb_opposition`.
         wrap_distal: after the whole digit stops, its distal joints keep closing until they
             touch as well (power types: the phalanges wrap the object one after another).
     """

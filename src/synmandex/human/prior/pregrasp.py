@@ -37,9 +37,10 @@ import torch
 from synmandex.config import Config, require_positive
 from synmandex.errors import DatasetError, ShapeError
 from synmandex.geometry import matrix_to_rot6d, rot6d_to_matrix
+from synmandex.human.contact import axis_radii, group_min, skin_wrist
+from synmandex.human.grasp_set import HumanGraspSet
 from synmandex.human.hand_model import HumanHand
 from synmandex.human.prior.model import PriorData, PriorModel
-from synmandex.human.synthesis import HumanGraspSet, _group_min, _radii, _skin_wrist
 from synmandex.objects import PreparedObject
 
 SIDES: tuple[str, str] = ("right", "left")
@@ -186,9 +187,9 @@ class HandParams(NamedTuple):
 
 def skin_distance(hand: HumanHand, obj: PreparedObject, p: HandParams) -> torch.Tensor:
     """(n, C * Q) skin-to-object distance ``sdf(c) - r`` at the capsule-axis points (negative: inside)."""
-    _, c = _skin_wrist(hand, p.pose, p.shape)  # (n, CQ, 3) wrist frame
+    _, c = skin_wrist(hand, p.pose, p.shape)  # (n, CQ, 3) wrist frame
     c_obj = torch.einsum("nij,npj->npi", p.R, c) + p.t[:, None]
-    return obj.sdf.query(c_obj).sdf - _radii(hand, p.shape)
+    return obj.sdf.query(c_obj).sdf - axis_radii(hand, p.shape)
 
 
 def _approach(
@@ -219,9 +220,9 @@ def project_hands(hand: HumanHand, obj: PreparedObject, p: HandParams, cfg: Proj
     """Move each hand's wrist (translation only) out of the object and toward its surface."""
     if cfg.steps == 0 or p.t.shape[0] == 0:
         return p
-    _, c = _skin_wrist(hand, p.pose, p.shape)
+    _, c = skin_wrist(hand, p.pose, p.shape)
     c_rot = torch.einsum("nij,npj->npi", p.R, c).detach()  # (n, CQ, 3)
-    rad = _radii(hand, p.shape)  # (n, CQ)
+    rad = axis_radii(hand, p.shape)  # (n, CQ)
     t = _approach(obj, c_rot, rad, p.t.detach().clone(), cfg.reach_m - 0.005)
     m1, m2 = (
         torch.zeros_like(t),
@@ -424,7 +425,7 @@ def _assemble(
         T[sel], pose[sel], shape[sel] = Tw.numpy(), p.pose.numpy(), p.shape.numpy()
         kp[sel] = fk.keypoints.numpy()
         pen[sel] = torch.relu(-d).amax(-1).numpy()
-        contacts[sel] = (_group_min(d, len(hand.capsule_names)) <= 0.004).numpy()
+        contacts[sel] = (group_min(d, len(hand.capsule_names)) <= 0.004).numpy()
     pattern, types, role, pair = [], [], [], np.full(n_rows, -1, dtype=np.int64)
     for i, (side, g, _) in enumerate(rows):
         lab = labels[g]
