@@ -223,9 +223,9 @@ def test_deterministic_and_seed_matters(objects: dict[str, PreparedObject]) -> N
 def test_default_mix_with_bimanual(objects: dict[str, PreparedObject]) -> None:
     g = synthesize_grasps(objects["teapot"], 12, SynthConfig(seed=0, bimanual_fraction=0.5, oversample=10))
     _check(g, objects["teapot"])
-    from synmandex.human.synthesis import _bimanual_specs
+    from synmandex.human.candidates import bimanual_specs
 
-    spec = _bimanual_specs(objects["teapot"])
+    spec = bimanual_specs(objects["teapot"])
     assert spec is not None
     assert spec[0] == "hold_and_stabilise"  # the teapot (handle + lid) allows it
     bim = [i for i, p in enumerate(g.pattern) if p != "single"]  # few pairs survive (BENCHMARKS.md)
