@@ -16,10 +16,10 @@ from synmandex.arm.ik import (
     _evaluate,
     _evaluate_fused,
     _evaluate_torch,
-    _expand,
     _pair_clearance,
     _use_fused,
 )
+from synmandex.arm.ik_records import _expand
 from synmandex.errors import UnknownNameError
 from synmandex.objects import prepare
 

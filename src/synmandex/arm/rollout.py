@@ -46,13 +46,12 @@ from synmandex.arm.ik import (
     SceneGeometry,
     _arm_arm_capsules,
     _evaluate,
-    _expand,
     _pair_clearance,
-    _rows,
     build_ik_problem,
     solve_ik,
     tg_object_pose,
 )
+from synmandex.arm.ik_records import _expand, _rows
 from synmandex.arm.robot import ArmHand
 from synmandex.arm.scene import arm_scene_xml
 from synmandex.arm.simulate import (
