@@ -15,8 +15,8 @@ pytest.importorskip("numba")
 SCRIPT = """
 import torch
 from synmandex.arm import ArmHand, ArmPlacement, IKConfig, SceneGeometry, build_ik_problem
-from synmandex.arm.ik import _evaluate
 from synmandex.arm.ik_records import _expand
+from synmandex.arm.ik_residuals import _evaluate
 arm = ArmHand(ArmPlacement(), 0.714)
 q = torch.zeros(4, 6, dtype=torch.float64)
 T = arm.wrist_pose(q)

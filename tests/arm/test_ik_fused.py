@@ -11,15 +11,9 @@ import torch
 
 from synmandex.arm import ArmConfig, IKConfig, SceneGeometry, build_arms, build_ik_problem, fused, solve_ik
 from synmandex.arm.handmade import box_side_grasps, table_pose
-from synmandex.arm.ik import (
-    _arm_arm_capsules,
-    _evaluate,
-    _evaluate_fused,
-    _evaluate_torch,
-    _pair_clearance,
-    _use_fused,
-)
+from synmandex.arm.ik import _arm_arm_capsules, _pair_clearance
 from synmandex.arm.ik_records import _expand
+from synmandex.arm.ik_residuals import _evaluate, _evaluate_fused, _evaluate_torch, _use_fused
 from synmandex.errors import UnknownNameError
 from synmandex.objects import prepare
 

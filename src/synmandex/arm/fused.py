@@ -1,6 +1,6 @@
 """Fused CPU kernels (numba) for GeoRT-IK's evaluation: residuals, ``J^T J`` and ``J^T r``.
 
-The torch path of :func:`synmandex.arm.ik._evaluate` builds every residual block of every
+The torch path of :func:`synmandex.arm.ik_residuals._evaluate` builds every residual block of every
 (candidate, seed) row from about 150 small tensor operations; at the planner's batch sizes
 (tens to a few hundred rows) their fixed cost, not arithmetic, sets the time, and one plan of
 the rollouts evaluates about 50 times. Here the same evaluation is one loop over the rows:

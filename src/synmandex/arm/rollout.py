@@ -45,13 +45,13 @@ from synmandex.arm.ik import (
     IKResult,
     SceneGeometry,
     _arm_arm_capsules,
-    _evaluate,
     _pair_clearance,
     build_ik_problem,
     solve_ik,
     tg_object_pose,
 )
 from synmandex.arm.ik_records import _expand, _rows
+from synmandex.arm.ik_residuals import _evaluate
 from synmandex.arm.robot import ArmHand
 from synmandex.arm.scene import arm_scene_xml
 from synmandex.arm.simulate import (
