@@ -20,7 +20,7 @@ from synmandex.arm import (
     solve_ik,
 )
 from synmandex.arm.handmade import box_side_grasps
-from synmandex.arm.ik import _arm_arm_terms
+from synmandex.arm.ik_pairs import _arm_arm_terms
 from synmandex.arm.ik_records import _expand
 from synmandex.arm.ik_residuals import _evaluate
 from synmandex.arm.ur5e import wrap_to_pi

@@ -11,7 +11,7 @@ import torch
 
 from synmandex.arm import ArmConfig, IKConfig, SceneGeometry, build_arms, build_ik_problem, fused, solve_ik
 from synmandex.arm.handmade import box_side_grasps, table_pose
-from synmandex.arm.ik import _arm_arm_capsules, _pair_clearance
+from synmandex.arm.ik_pairs import _arm_arm_capsules, _pair_clearance
 from synmandex.arm.ik_records import _expand
 from synmandex.arm.ik_residuals import _evaluate, _evaluate_fused, _evaluate_torch, _use_fused
 from synmandex.errors import UnknownNameError

@@ -44,12 +44,11 @@ from synmandex.arm.ik import (
     ArmTargets,
     IKResult,
     SceneGeometry,
-    _arm_arm_capsules,
-    _pair_clearance,
     build_ik_problem,
     solve_ik,
     tg_object_pose,
 )
+from synmandex.arm.ik_pairs import _arm_arm_capsules, _pair_clearance
 from synmandex.arm.ik_records import _expand, _rows
 from synmandex.arm.ik_residuals import _evaluate
 from synmandex.arm.robot import ArmHand
