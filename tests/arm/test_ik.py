@@ -196,16 +196,16 @@ def test_arm_arm_term_rescues_clashing_pairs() -> None:
 
 def _count_rows(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     """Patch the solver's evaluation to record how many rows each call evaluates."""
-    import synmandex.arm.ik as ik_mod
+    import synmandex.arm.ik_solver as ik_solver
 
     calls: list[int] = []
-    inner = ik_mod._evaluate
+    inner = ik_solver._evaluate
 
     def counted(*args: object) -> object:
         calls.append(int(args[-1].shape[0]))  # type: ignore[attr-defined]
         return inner(*args)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(ik_mod, "_evaluate", counted)
+    monkeypatch.setattr(ik_solver, "_evaluate", counted)
     return calls
 
 

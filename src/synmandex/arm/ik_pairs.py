@@ -6,7 +6,7 @@ seed pairs, the choice of one seed pair per candidate and the arm-arm collision 
 :func:`_pair_clearance` measures seed pairs (numba on float64 CPU, else torch);
 :func:`_pick_pairs` is the exact argmin over pairs of the score plus the clearance penalty;
 :func:`_arm_arm_terms` is the residual and Jacobian that the joint refinement of a clashing
-pair (:func:`synmandex.arm.ik._refine_pairs`) adds to both arms' objectives.
+pair (:func:`synmandex.arm.ik_solver._refine_pairs`) adds to both arms' objectives.
 """
 
 from __future__ import annotations
