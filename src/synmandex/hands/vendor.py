@@ -271,7 +271,7 @@ def mjcf_body_meshes(
     """
     import mujoco
 
-    from synmandex.hands.description import _quat_wxyz_to_matrix, compile_mjcf
+    from synmandex.hands.mjcf import _quat_wxyz_to_matrix, compile_mjcf
 
     m, names = compile_mjcf(mjcf, root_body, root_dir)
     keep = {names.index(root_body)}
