@@ -173,7 +173,7 @@ def check_mjcf_paths(path: Path, root_dir: Path | None = None) -> None:
     """Refuse an MJCF file whose ``<include>`` files, ``<compiler>`` folders or asset files
     (``file`` attributes of mesh, texture, hfield, skin, model, ...) lie outside ``root_dir``
     (default: its folder; relative paths are MuJoCo's, against the file's folder),
-    as URDF mesh paths are refused (:func:`~synmandex.hands.description.resolve_mesh_path`).
+    as URDF mesh paths are refused (:func:`~synmandex.hands.urdf.resolve_mesh_path`).
     Included files are checked the same way; paths are checked before MuJoCo opens anything,
     so the message does not depend on whether a file exists there.
 

@@ -13,8 +13,9 @@ joints whose ``pos`` is not the body origin get ``T_origin_child = Trans(-pos)``
 This module holds the records (:class:`MeshRef`, :class:`Inertial`, :class:`JointSpec`,
 :class:`LinkSpec`, :class:`KinematicTree`), the frame helpers (:func:`rpy_to_matrix`,
 :func:`matrix_to_rpy`, :func:`make_T`) and ``_topological``, which both readers use to order
-the links and joints they parsed into a tree. URDF is read and written by :mod:`synmandex.hands.urdf`, MJCF
-read by :mod:`synmandex.hands.mjcf`; :mod:`synmandex.hands.description` re-exports all of it.
+the links and joints they parsed into a tree. URDF is read and written by
+:mod:`synmandex.hands.urdf`, MJCF read by :mod:`synmandex.hands.mjcf`;
+:mod:`synmandex.hands.description` re-exports the public names of all three.
 """
 
 from __future__ import annotations
