@@ -1,7 +1,7 @@
 """Building a hand's buffers from its description: capsules, surface points, contact candidates.
 
 :func:`build_hand` turns a :class:`~synmandex.hands.spec.HandSpec` and its
-:class:`~synmandex.hands.description.KinematicTree` into :class:`HandBuffers` (float64 CPU
+:class:`~synmandex.hands.tree.KinematicTree` into :class:`HandBuffers` (float64 CPU
 tensors, the FK buffers among them) and :class:`HandLayout` (the per-link slices and names
 the queries of :class:`~synmandex.hands.model.HandModel` read):
 
@@ -26,11 +26,11 @@ from synmandex.errors import DescriptionError
 from synmandex.hands import collision as col
 from synmandex.hands.collision import farthest_point_indices as farthest_point_indices_np
 from synmandex.hands.config import HandConfig
-from synmandex.hands.description import KinematicTree
 from synmandex.hands.fitting import union_surface_points
 from synmandex.hands.kinematics import KinematicBuffers, build_kinematic_buffers
 from synmandex.hands.pairs import PairSearch, link_parents, self_collision_pairs
 from synmandex.hands.spec import HandSpec
+from synmandex.hands.tree import KinematicTree
 
 #: ``(link, start, stop)`` rows of an array sorted by link.
 LinkSlices = tuple[tuple[int, int, int], ...]

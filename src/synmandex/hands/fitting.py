@@ -35,7 +35,7 @@ import torch
 from synmandex.config import Config, require_in_range, require_positive
 from synmandex.errors import ConfigError, MeshError
 from synmandex.hands.collision import capsules_signed_distance_np, sample_capsule_surface
-from synmandex.hands.description import LinkSpec, MeshRef
+from synmandex.hands.tree import LinkSpec, MeshRef
 from synmandex.kernels.capsules import Capsules, point_capsule_signed_distance, union_signed_distance_fast
 
 _log = logging.getLogger(__name__)

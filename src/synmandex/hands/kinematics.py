@@ -1,6 +1,6 @@
 """Batched forward kinematics as a pure kernel over precomputed buffers (STYLE.md point 2).
 
-:func:`build_kinematic_buffers` turns a :class:`~synmandex.hands.description.KinematicTree`
+:func:`build_kinematic_buffers` turns a :class:`~synmandex.hands.tree.KinematicTree`
 into tensors once; :func:`forward_kinematics` then maps joint values ``q (B, J)`` to link
 poses ``T_root_link (B, L, 4, 4)`` with no Python work per link: all joint motions are built
 in one vectorised Rodrigues step and the tree is composed level by level (one batched
@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from synmandex.errors import ShapeError
-from synmandex.hands.description import KinematicTree
+from synmandex.hands.tree import KinematicTree
 
 
 class KinematicBuffers(NamedTuple):

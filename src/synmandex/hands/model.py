@@ -34,7 +34,6 @@ from synmandex.hands import fused
 from synmandex.hands.backend import FusedArrays, fused_arrays, runs_fused
 from synmandex.hands.build import HandBuffers, build_hand, find_link
 from synmandex.hands.config import HandConfig as HandConfig
-from synmandex.hands.description import KinematicTree, parse_mjcf, parse_urdf
 from synmandex.hands.kinematics import (
     KinematicBuffers,
     forward_kinematics_soa,
@@ -43,6 +42,7 @@ from synmandex.hands.kinematics import (
     rotate_on_links_grouped,
     soa_to_matrices,
 )
+from synmandex.hands.mjcf import parse_mjcf
 from synmandex.hands.pairs import PAIR_CACHE_VERSION as PAIR_CACHE_VERSION
 from synmandex.hands.pairs import link_parents
 from synmandex.hands.records import CapsuleGeometry as CapsuleGeometry
@@ -54,6 +54,8 @@ from synmandex.hands.records import KeypointGeometry as KeypointGeometry
 from synmandex.hands.records import LimitMode as LimitMode
 from synmandex.hands.records import SurfacePoints as SurfacePoints
 from synmandex.hands.spec import HandSpec, load_hand_spec
+from synmandex.hands.tree import KinematicTree
+from synmandex.hands.urdf import parse_urdf
 
 if TYPE_CHECKING:
     from synmandex.hands.vendor_meshes import MeshPenetration, VendorMeshes

@@ -24,8 +24,8 @@ import torch
 from synmandex.cache import cache_key, cache_root, entry_path, load_or_compute_array
 from synmandex.hands import collision as col
 from synmandex.hands.config import HandConfig
-from synmandex.hands.description import KinematicTree
 from synmandex.hands.kinematics import KinematicBuffers, forward_kinematics, points_on_links
+from synmandex.hands.tree import KinematicTree
 
 #: Bump when the pair search of ``HandModel`` changes meaning (invalidates the disk cache).
 PAIR_CACHE_VERSION = "pairs-2"

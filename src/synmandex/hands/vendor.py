@@ -16,7 +16,6 @@ import numpy as np
 import torch
 
 from synmandex.errors import DescriptionError
-from synmandex.hands.description import KinematicTree, parse_mjcf, parse_urdf
 from synmandex.hands.fitting import (
     CapsuleSpec,
     FitConfig,
@@ -29,7 +28,10 @@ from synmandex.hands.fitting import (
     union_surface_points,
 )
 from synmandex.hands.kinematics import build_kinematic_buffers, forward_kinematics
+from synmandex.hands.mjcf import parse_mjcf
 from synmandex.hands.model import HandModel
+from synmandex.hands.tree import KinematicTree
+from synmandex.hands.urdf import parse_urdf
 
 MARKER_SIZE = 0.010  # m
 

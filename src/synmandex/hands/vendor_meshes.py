@@ -84,7 +84,7 @@ def load_vendor_meshes(
         AssetNotFoundError: the vendor file or a mesh file is missing.
         MeshError: a mesh file cannot be read.
     """
-    from synmandex.hands.description import parse_mjcf
+    from synmandex.hands.mjcf import parse_mjcf
     from synmandex.hands.vendor import (
         _joint_map,
         body_meshes,
