@@ -16,7 +16,6 @@ import numpy as np
 import torch
 
 from synmandex.errors import DescriptionError
-from synmandex.hands.description import KinematicTree, parse_mjcf, parse_urdf
 from synmandex.hands.fitting import (
     CapsuleSpec,
     FitConfig,
@@ -29,7 +28,10 @@ from synmandex.hands.fitting import (
     union_surface_points,
 )
 from synmandex.hands.kinematics import build_kinematic_buffers, forward_kinematics
+from synmandex.hands.mjcf import parse_mjcf
 from synmandex.hands.model import HandModel
+from synmandex.hands.tree import KinematicTree
+from synmandex.hands.urdf import parse_urdf
 
 MARKER_SIZE = 0.010  # m
 
@@ -271,7 +273,7 @@ def mjcf_body_meshes(
     """
     import mujoco
 
-    from synmandex.hands.description import _quat_wxyz_to_matrix, compile_mjcf
+    from synmandex.hands.mjcf import _quat_wxyz_to_matrix, compile_mjcf
 
     m, names = compile_mjcf(mjcf, root_body, root_dir)
     keep = {names.index(root_body)}
