@@ -83,7 +83,7 @@ def test_capsule_pairs_cover_the_hand_self_collision(xhand: HandModel, gen: torc
 
 def test_capsule_distance_gradient_matches_finite_differences(xhand: HandModel, gen: torch.Generator) -> None:
     """The self-collision residual's joint gradient: n^T (dc_i/dq - dc_j/dq) with the closest
-    points held on their links (as in ``solve._self_residual``) against central differences."""
+    points held on their links (as in ``solve_residuals._self_residual``) against central differences."""
     buf = joint_buffers(xhand)
     pairs = capsule_pairs(xhand)
     k = torch.arange(0, pairs.i.numel(), 37)  # a spread of pairs

@@ -17,12 +17,11 @@ from synmandex.retarget.geort import GeoRTMap
 from synmandex.retarget.solve import (
     RetargetConfig,
     _build_problem,
-    _evaluate,
     _lm,
-    _normal_equations,
     keypoint_weights,
     retarget_keypoints,
 )
+from synmandex.retarget.solve_residuals import _evaluate, _normal_equations
 
 
 def _targets(hand: HandModel, B: int, gen: torch.Generator, noise_m: float) -> tuple[torch.Tensor, ...]:
@@ -73,7 +72,7 @@ def test_gradient_matches_autograd(xhand: HandModel, gen: torch.Generator) -> No
 
 
 def _self_min_active(pb, st) -> torch.Tensor:  # type: ignore[no-untyped-def]
-    from synmandex.retarget.solve import _self_residual
+    from synmandex.retarget.solve_residuals import _self_residual
 
     res = _self_residual(pb, st.self_d)
     return (res > 0).sum()

@@ -16,14 +16,12 @@ from synmandex.retarget.solve import (
     OPEN_LADDER,
     RetargetConfig,
     _build_problem,
-    _evaluate,
-    _normal_equations,
     _open_until_free,
     _rotation_step,
-    _self_distances,
     relax_open,
     retarget_keypoints,
 )
+from synmandex.retarget.solve_residuals import _evaluate, _normal_equations, _self_distances
 
 from .test_solve import _robot_keypoints_as_human
 
