@@ -17,10 +17,10 @@ from synmandex.retarget.geort import GeoRTMap
 from synmandex.retarget.solve import (
     RetargetConfig,
     _build_problem,
-    _lm,
     keypoint_weights,
     retarget_keypoints,
 )
+from synmandex.retarget.solve_lm import _lm
 from synmandex.retarget.solve_residuals import _evaluate, _normal_equations
 
 
