@@ -16,11 +16,11 @@ from synmandex.retarget.solve import (
     OPEN_LADDER,
     RetargetConfig,
     _build_problem,
-    _open_until_free,
     relax_open,
     retarget_keypoints,
 )
 from synmandex.retarget.solve_lm import _rotation_step
+from synmandex.retarget.solve_relax import _open_until_free
 from synmandex.retarget.solve_residuals import _evaluate, _normal_equations, _self_distances
 
 from .test_solve import _robot_keypoints_as_human

@@ -13,15 +13,17 @@ For each frame of human keypoints ``X_H`` (N, 21, 3), in any frame ``input``:
    ``sum_i w_i |x_bar_i - T x_R_i(theta)|^2 + lambda_psi |theta - theta_0|^2 + lambda_self L_self``
    with lengths in cm, ``w_i`` = ``w_tip`` for fingertips, ``w_wrist`` for the wrist, 1
    otherwise, and ``L_self = sum max(0, margin - d)^2`` over each frame's ``self_pairs``
-   closest capsule pairs. Batched Levenberg-Marquardt (:func:`_lm`: kinematics batch
-   innermost, analytic Jacobians from :mod:`synmandex.retarget.jacobian`, the Gauss-Newton
-   system from one batched product, batched Cholesky, joints clamped into their limits with
-   an active set, early stop): first ``iterations`` steps without ``L_self`` on every frame,
+   closest capsule pairs. Batched Levenberg-Marquardt
+   (:func:`~synmandex.retarget.solve_lm._lm`: kinematics batch innermost, analytic Jacobians
+   from :mod:`synmandex.retarget.jacobian`, the Gauss-Newton system from one batched product,
+   batched Cholesky, joints clamped into their limits with an active set, early stop): first
+   ``iterations`` steps without ``L_self`` on every frame,
    then up to ``self_passes`` rounds of ``self_iterations`` steps with it on the frames
    whose smallest capsule-pair distance is below 0 (most frames never need it, and it is the
    costly term), over the capsule pairs near those frames; a frame still overlapping after
-   them is opened toward the open hand just enough to be free (:func:`_open_until_free`,
-   flagged in ``RetargetResult.opened``). An extra
+   them is opened toward the open hand just enough to be free
+   (:func:`~synmandex.retarget.solve_relax._open_until_free`, flagged in
+   ``RetargetResult.opened``). An extra
    pinch term (not in the paper's eq. ``retarget``; GeoRT's pinch criterion) adds
    ``lambda_pinch max(0, |r_i - r_j| - pinch_robot_m)^2`` for every thumb-finger pair whose
    human fingertips are closer than ``pinch_human_m``.
@@ -29,13 +31,19 @@ For each frame of human keypoints ``X_H`` (N, 21, 3), in any frame ``input``:
    joint that closes the hand (non-zero ``closing_direction``); other joints and the wrist
    pose are kept. This is the open pre-grasp handed to the grasp optimiser.
 
-The settings (:class:`RetargetConfig`), the result (:class:`RetargetResult`) and the solver's
-problem and state records (``_Problem``, ``_State``) live in
-:mod:`synmandex.retarget.solve_records`, and this module re-exports the public ones; the cost,
-its residuals and Jacobians and the Gauss-Newton system (``_evaluate``, ``_normal_equations``,
-the pinch and self-collision terms) in :mod:`synmandex.retarget.solve_residuals`; the
+This module holds steps 1, 2 and the driver: :func:`scale_keypoints`,
+:func:`keypoint_weights`, :func:`initial_wrist_pose`, the problem of one batched solve
+(``_build_problem``, ``_pinch_mask``) and :func:`retarget_keypoints`, which runs the steps in
+order. The rest lives in one module per concept, and this one re-exports every public name it
+defined before the split: the settings (:class:`RetargetConfig`), the result
+(:class:`RetargetResult`) and the solver's problem and state records (``_Problem``,
+``_State``) in :mod:`synmandex.retarget.solve_records`; the cost, its residuals and Jacobians
+and the Gauss-Newton system (``_evaluate``, ``_normal_equations``, the pinch and
+self-collision terms, ``_self_distances``) in :mod:`synmandex.retarget.solve_residuals`; the
 Levenberg-Marquardt loop (``_lm``, with its wrist rotation step ``_rotation_step``) in
-:mod:`synmandex.retarget.solve_lm`.
+:mod:`synmandex.retarget.solve_lm`; the way toward the open hand (:func:`relax_open`,
+:data:`OPEN_LADDER`, ``_relax_collision_free``, ``_open_until_free``) in
+:mod:`synmandex.retarget.solve_relax`.
 """
 
 from __future__ import annotations
@@ -68,6 +76,9 @@ from synmandex.retarget.solve_lm import _lm
 from synmandex.retarget.solve_records import RetargetConfig as RetargetConfig
 from synmandex.retarget.solve_records import RetargetResult as RetargetResult
 from synmandex.retarget.solve_records import _Problem
+from synmandex.retarget.solve_relax import OPEN_LADDER as OPEN_LADDER
+from synmandex.retarget.solve_relax import _open_until_free, _relax_collision_free
+from synmandex.retarget.solve_relax import relax_open as relax_open
 from synmandex.retarget.solve_residuals import _self_distances
 
 
@@ -85,13 +96,6 @@ def scale_keypoints(
         s = keypoints.new_full((keypoints.shape[0],), float(scale))
     c = keypoints.mean(dim=1, keepdim=True)  # (N, 1, 3)
     return c + s[:, None, None] * (keypoints - c), s
-
-
-def relax_open(hand: HandModel, q: torch.Tensor, amount: float) -> torch.Tensor:
-    """``q + amount (q_open - q)`` on the closing joints; (N, J) in, (N, J) out, in limits."""
-    closing = (hand.closing_direction != 0).to(q.dtype).to(q.device)  # (J,)
-    q_open = hand.q_open.to(q.dtype).to(q.device)
-    return q + amount * closing * (q_open - q)
 
 
 def keypoint_weights(corr: Correspondence, config: RetargetConfig, dtype: torch.dtype) -> torch.Tensor:
@@ -122,54 +126,6 @@ def initial_wrist_pose(
     R0 = R_in_palm @ R_wrist_palm.T.to(target.dtype)  # (N, 3, 3) R_input_wrist
     t0 = target.mean(1) - (R0 @ robot_kp.mean(1).unsqueeze(-1)).squeeze(-1)  # (N, 3)
     return make_transform(R0, t0)
-
-
-def _relax_collision_free(pb: _Problem, hand: HandModel, q: torch.Tensor, amount: float) -> torch.Tensor:
-    """:func:`relax_open` by ``amount``, else ``amount / 2``, else 0, whichever first keeps the
-    frame free of self-collision over the solver's pairs (distance >= 0)."""
-    out = q.clone()
-    todo = torch.ones(q.shape[0], dtype=torch.bool, device=q.device)
-    eye = torch.eye(3, dtype=q.dtype, device=q.device)
-    for a in (amount, amount / 2, 0.0):
-        rows = torch.nonzero(todo).flatten()
-        if rows.numel() == 0:
-            break
-        q_a = relax_open(hand, q[rows], a)
-        if a == 0.0:
-            take = torch.ones_like(rows, dtype=torch.bool)
-        else:
-            T = link_poses(pb.buf, q_a, eye.expand(rows.numel(), 3, 3), q_a.new_zeros(rows.numel(), 3))
-            take = _self_distances(pb, T).amin(0) >= 0
-        out[rows[take]] = q_a[take]
-        todo[rows[take]] = False
-    return out
-
-
-#: Fractions of the way to the open hand tried, smallest first, on frames that still
-#: self-collide after the self-collision passes (:func:`_open_until_free`).
-OPEN_LADDER = (0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0)
-
-
-def _open_until_free(pb: _Problem, hand: HandModel, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Open the hands ``q (n, J)`` that still self-collide (over the solver's pairs) just
-    enough to be free: the first rung that clears a frame among :func:`relax_open` by each
-    :data:`OPEN_LADDER` fraction (closing joints only), then ``q + a (q_open - q)`` on every
-    joint by each fraction (the last rung is ``q_open`` itself). All rungs are checked in one
-    batch. A frame that no rung clears keeps ``q``. Returns ``(q', opened (n,) bool)``."""
-    n, J = q.shape
-    amounts = q.new_tensor(OPEN_LADDER)  # (A,)
-    closing = (hand.closing_direction != 0).to(q.dtype).to(q.device)  # (J,)
-    q_open = hand.q_open.to(q.dtype).to(q.device)
-    step = (q_open - q)[None] * amounts[:, None, None]  # (A, n, J)
-    q_a = torch.cat([q[None] + closing * step, q[None] + step])  # (2A, n, J)
-    A2 = q_a.shape[0]
-    eye = torch.eye(3, dtype=q.dtype, device=q.device).expand(A2 * n, 3, 3)
-    T = link_poses(pb.buf, q_a.reshape(A2 * n, J), eye, q.new_zeros(A2 * n, 3))
-    free = (_self_distances(pb, T).amin(0) >= 0).view(A2, n)  # (2A, n)
-    opened = free.any(0)  # (n,)
-    first = free.to(torch.int8).argmax(0)  # (n,) first freeing rung (0 where none)
-    out = torch.where(opened[:, None], q_a[first, torch.arange(n, device=q.device)], q)
-    return out, opened
 
 
 def _build_problem(

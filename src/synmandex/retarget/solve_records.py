@@ -81,7 +81,7 @@ class RetargetResult:
         T_input_wrist: (N, 4, 4) robot wrist poses.
         q: (N, J) retargeted joints (eq. ``retarget``), inside the limits.
         q_open: (N, J) the same relaxed toward the open hand
-            (:func:`~synmandex.retarget.solve.relax_open`).
+            (:func:`~synmandex.retarget.solve_relax.relax_open`).
         q_geort: (N, J) the GeoRT seeds ``g_psi(X_H)``.
         scale: (N,) human-to-robot scale used.
         keypoints_target: (N, M, 3) the scaled human keypoints matched to robot keypoints.
@@ -91,7 +91,7 @@ class RetargetResult:
         self_distance_open_m: (N,) the same for ``q_open``.
         opened: (N,) bool, frames that still self-collided after the self-collision passes
             and whose ``q`` was opened toward the open hand until free
-            (``synmandex.retarget.solve._open_until_free``).
+            (``synmandex.retarget.solve_relax._open_until_free``).
         seconds: wall time of the retargeting (scaling, GeoRT seed, eq. ``retarget`` with its
             self-collision passes, relaxation); the diagnostics below are not included.
         cpu_seconds: process CPU time of the same span.
