@@ -374,3 +374,45 @@ def test_a_preshaped_approach_starts_open(box: PreparedObject) -> None:
     assert np.abs(end - q_pre[0]).max() < 0.1
     with pytest.raises(ConfigError, match="approach_preshape"):
         dataclasses.replace(cfg.rollout, approach_preshape=1)  # type: ignore[arg-type]
+
+
+def test_arm_to_other_hand_clearance_matches_mujoco(box: PreparedObject) -> None:
+    """``_arm_hand_clearance``: each arm's table-checked links against the other arm's hand,
+    equal to MuJoCo's own ``mj_geomDistance`` between the same geoms of the compiled rollout
+    scene, at the hand-made bimanual box grasp and at seeded perturbations of it."""
+    import mujoco
+
+    from synmandex.arm.rollout import _arm_hand_clearance
+
+    cfg, arms, T_wo, Ts, qs = _box_task(box, "bimanual")
+    gen = torch.Generator().manual_seed(0)
+    plan = plan_rollouts(arms, [T[None] for T in Ts], [q[None] for q in qs], T_wo, box.sdf, cfg, gen)
+    rng = np.random.default_rng(0)
+    q_arm = [np.concatenate([a, a + rng.uniform(-0.6, 0.6, (4, 6))]) for a in plan.q_arm_grasp]  # (5, 6)
+    q_hand = [np.concatenate([q[None], q + rng.uniform(-0.3, 0.3, (4, q.size))]) for q in qs]
+    q_hand = [
+        np.clip(q, a.hand.lower.numpy(), a.hand.upper.numpy()) for q, a in zip(q_hand, arms, strict=True)
+    ]
+    ours = _arm_hand_clearance(
+        arms, [torch.as_tensor(q)[:, None] for q in q_arm], [torch.as_tensor(q) for q in q_hand],
+        [torch.as_tensor(q) for q in q_hand],
+    ).numpy()[:, 0]  # fmt: skip
+    scene = ArmScene(arm_scene_xml(arms, cfg.layout, box.convex_parts, box.mass, cfg.rollout), arms)
+    m, d = scene.model, scene.data
+    fromto = np.zeros(6)
+    for k in range(5):
+        scene.reset(
+            [q[k] for q in q_arm], [q[k] for q in q_hand], np.array([0.0, 0.0, -1.0, 1.0, 0.0, 0.0, 0.0])
+        )
+        ref = np.inf
+        for h, arm in enumerate(arms):
+            links = [
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{arm.name}_c{i}") for i in arm.table_capsules
+            ]
+            for g1 in links:
+                for g2 in scene.index[1 - h].hand_geoms:
+                    ref = min(ref, mujoco.mj_geomDistance(m, d, g1, int(g2), 10.0, fromto))
+        np.testing.assert_allclose(ours[k], ref, atol=1e-6)
+    assert ours.min() < 0.1  # some perturbation brings an arm near the other hand
+    with pytest.raises(ConfigError, match="arm_clearance_m"):
+        dataclasses.replace(cfg.rollout, arm_clearance_m=-0.001)

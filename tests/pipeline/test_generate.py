@@ -72,6 +72,7 @@ def test_config_validates_and_round_trips() -> None:
         ro = mode_cfg.arm_config.rollout
         assert ro.approach_preshape
         assert ro.approach_object_clearance_m == 0.0
+        assert ro.arm_clearance_m == 0.0  # the arms keep off the other arm and hand (two arms)
     held = dataclasses.replace(cfg, arm_approach="held").arm_config.rollout
     assert not held.approach_preshape
     assert held.approach_object_clearance_m is None

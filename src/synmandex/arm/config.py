@@ -204,6 +204,11 @@ class RolloutConfig(Config):
     ``exclude_apart_pairs`` leaves out of collision detection the hand link pairs that never
     touch over the joint ranges (:func:`~synmandex.arm.exclusions.apart_link_pairs`; the
     same trajectories, less collision work).
+    ``arm_clearance_m`` (two arms; ``None``: off): the approach and lift paths keep each
+    arm's links (beyond the shoulder) at least this far from the other arm and from the other
+    arm's hand, fingers included, with the joints moving as the rollout moves them; without it
+    the arms may overlap by the IK's ``max_penetration_m`` and only the palms count, while the
+    simulation labels any arm touch ``arm_collision``.
     """
 
     pregrasp_backoff_m: float = 0.1
@@ -228,6 +233,7 @@ class RolloutConfig(Config):
     approach_clearance_m: float = 0.0
     approach_object_clearance_m: float | None = None
     approach_preshape: bool = False
+    arm_clearance_m: float | None = None
     timestep: float = 0.004
     control_every: int = 5
     arm_kp: float = 3000.0
@@ -267,6 +273,8 @@ class RolloutConfig(Config):
             require_non_negative(name, getattr(self, name))
         if self.approach_object_clearance_m is not None:
             require_non_negative("approach_object_clearance_m", self.approach_object_clearance_m)
+        if self.arm_clearance_m is not None:
+            require_non_negative("arm_clearance_m", self.arm_clearance_m)
         require_in_range("timestep", self.timestep, 1e-4, 0.02)
         if not (isinstance(self.control_every, int) and self.control_every >= 1):
             raise ConfigError(

@@ -64,7 +64,7 @@ from synmandex.arm.simulate import (
     run_chunk,
 )
 from synmandex.errors import ShapeError
-from synmandex.kernels.capsules import Capsules
+from synmandex.kernels.capsules import Capsules, capsule_capsule_distance
 from synmandex.objects.convex import ConvexPart
 from synmandex.objects.mass import MassProperties
 from synmandex.objects.sdf import SDFGrid
@@ -215,7 +215,10 @@ def plan_rollouts(
     if len(arms) == 2:
         same = torch.arange(n)[None].expand(B, -1)
         c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths_l, strict=True))
-        lift_ok &= (_pair_clearance(c0, c1, same, same, cfg.ik.kernels) >= tol).all(1)
+        arm_tol = tol if rc.arm_clearance_m is None else rc.arm_clearance_m
+        lift_ok &= (_pair_clearance(c0, c1, same, same, cfg.ik.kernels) >= arm_tol).all(1)
+        if rc.arm_clearance_m is not None:
+            lift_ok &= (_arm_hand_clearance(arms, paths_l, q_sq, q_sq) >= arm_tol).all(1)
     labels: list[str | None] = []
     keyframes = {"grasp": ik_g, "lift": ik_l, "pre-grasp": ik_p}
     why = [""] * B
@@ -344,7 +347,7 @@ def _choose_approaches(
             clear_k = _approach_clear(
                 arms, tg_k, sub, wrist, ik_k, ik_g, todo, rc.path_checks, tol, cfg.ik.kernels,
                 [q[todo] for q in q_open], rc.approach_clearance_m, rc.approach_object_clearance_m,
-                [q[todo] for q in q_start] if moving else None,
+                [q[todo] for q in q_start] if moving else None, rc.arm_clearance_m,
             )  # fmt: skip
             reach_k = ik_k.reachable
             free_k = torch.ones_like(reach_k)
@@ -429,6 +432,7 @@ def _approach_clear(
     table_clearance: float,
     object_clearance: float | None = None,
     q_start: Sequence[torch.Tensor] | None = None,
+    arm_clearance: float | None = None,
 ) -> torch.Tensor:
     """(P,) bool: the joint-space approach paths of rows ``rows`` (pre-grasp ``ik_p``, whose
     rows are ``rows``, to the grasp ``ik_g``) clear the object and the other arm by at least
@@ -441,7 +445,9 @@ def _approach_clear(
     approach joints), whichever is less; without ``q_start`` only the arm's capsules are
     checked against the object (by ``tol``); with two arms and the
     approach's hand joints ``q_open`` (per arm (P, J)), the two hands do not overlap anywhere
-    on the path more than where it ends by ``-tol``."""
+    on the path more than where it ends by ``-tol``; with ``arm_clearance`` set the arms keep
+    at least that from each other and from the other hand (:func:`_arm_hand_clearance`)
+    instead of ``tol``."""
     P = rows.shape[0]
     ok = torch.ones(P, dtype=torch.bool)
     paths = []
@@ -463,9 +469,41 @@ def _approach_clear(
     if len(arms) == 2:
         same = torch.arange(n)[None].expand(P, -1)
         c0, c1 = (_arm_arm_capsules(arm, tg, p) for arm, tg, p in zip(arms, tgs, paths, strict=True))
-        ok &= (_pair_clearance(c0, c1, same, same, kernels) >= tol).all(1)
+        arm_tol = tol if arm_clearance is None else arm_clearance
+        ok &= (_pair_clearance(c0, c1, same, same, kernels) >= arm_tol).all(1)
         ok &= _hands_apart(arms, paths, q_open, tol, q_start)
+        if arm_clearance is not None:
+            starts = q_start if q_start is not None else q_open
+            ok &= (_arm_hand_clearance(arms, paths, starts, q_open) >= arm_clearance).all(1)
     return ok
+
+
+def _arm_hand_clearance(
+    arms: Sequence[ArmHand],
+    paths: Sequence[torch.Tensor],
+    q_from: Sequence[torch.Tensor],
+    q_to: Sequence[torch.Tensor],
+) -> torch.Tensor:
+    """(P, n) smallest distance (metres; negative: overlap) between each of two arms' links
+    (the table-checked ones, beyond the shoulder) and the *other* arm's hand capsules, the arms
+    along ``paths[h] (P, n, 6)`` and the hands' joints moving linearly from ``q_from[h]`` to
+    ``q_to[h]`` (each (P, J)): the arm-arm check of the IK sees only the palms, and the
+    simulation labels an arm touching the other hand's fingers ``arm_collision``."""
+    P, n, _ = paths[0].shape
+    hands = [
+        _path_hand_capsules(arm, p, q0, q1) for arm, p, q0, q1 in zip(arms, paths, q_from, q_to, strict=True)
+    ]
+    out = torch.full((P, n), math.inf, dtype=paths[0].dtype)
+    for h, arm in enumerate(arms):
+        caps = arm.arm_capsules(arm.forward_kinematics(paths[h].reshape(P * n, 6)).arm)
+        sel = arm.table_capsules
+        a, b, r = caps.a[:, sel], caps.b[:, sel], caps.radius.to(caps.a.dtype)[sel]  # (P n, Ca, 3), (Ca,)
+        o = hands[1 - h]
+        d = capsule_capsule_distance(
+            a[:, :, None], b[:, :, None], r[:, None], o.a[:, None], o.b[:, None], o.radius.to(a.dtype)[None]
+        )  # (P n, Ca, Ch)
+        out = torch.minimum(out, d.amin((-1, -2)).reshape(P, n))
+    return out
 
 
 def _path_hand_capsules(

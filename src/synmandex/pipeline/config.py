@@ -107,8 +107,11 @@ class GenerateConfig(Config):
     throughout, only the arms' capsules checked against the object. Measured on the 25-class
     subset, 16 candidates each, human prior: one hand 193 -> 215 admitted, two hands
     242 -> 246, admitted demonstrations knocked on the approach 35 -> 6 and 79 -> 56
-    (docs/generate.md). It sets the default arm set-up (``arm`` unset); a given ``arm`` is
-    used as it is.
+    (docs/generate.md). With two arms the approach and lift paths also keep each arm off the
+    other arm and the other hand, fingers included (``RolloutConfig.arm_clearance_m`` = 0; the
+    IK's arm-arm check sees the palms only and allows 2 mm of overlap, the simulation labels
+    any arm touch ``arm_collision``; docs/generate.md). It sets the default arm set-up
+    (``arm`` unset); a given ``arm`` is used as it is.
     With ``arm_mounts`` the grasp optimiser also keeps the arm links that move with each
     wrist (:meth:`~synmandex.arm.robot.ArmHand.mount_capsules`) out of the object, above the
     table and clear of the other hand, so that two arms fit beside each other (docs/generate.md).
@@ -186,7 +189,10 @@ class GenerateConfig(Config):
         cfg = ArmConfig(layout=default_layout(self.mode))
         pre = self.arm_approach == "preshaped"
         rollout = dataclasses.replace(
-            cfg.rollout, approach_preshape=pre, approach_object_clearance_m=0.0 if pre else None
+            cfg.rollout,
+            approach_preshape=pre,
+            approach_object_clearance_m=0.0 if pre else None,
+            arm_clearance_m=0.0,
         )
         return dataclasses.replace(cfg, rollout=rollout)
 
