@@ -9,9 +9,11 @@ The left hand is the mirror image of the right: ``p_left = M p_right`` and
 (and the same limits) on both sides.
 
 **Pose** ``(B, D)``, ``D = 24``: joint angles in radians in the order of
-:data:`~synmandex.human.anthropometry.DOF_NAMES`. **Shape** ``(B, S)``, ``S = 26``:
-natural-log length ratios in the order of :data:`~synmandex.human.anthropometry.SHAPE_NAMES`
-(overall scale, five digit lengths, twenty bones); zero is the anthropometric table.
+:data:`~synmandex.human.anthropometry.DOF_NAMES`. **Shape** ``(B, S)``, ``S = 31``:
+in the order of :data:`~synmandex.human.anthropometry.SHAPE_NAMES`: natural-log length
+ratios (overall scale, five digit lengths, twenty bones), then five palm-angle offsets in radians
+(index, ring and pinky splay, thumb CMC azimuth and elevation); zero is the anthropometric
+table.
 
 The kinematic tree has 25 frames: ``wrist``; for the thumb ``thumb_cmc, thumb_mcp, thumb_ip,
 thumb_tip``; for each finger ``<f>_cmc, <f>_mcp, <f>_pip, <f>_dip, <f>_tip`` (see
