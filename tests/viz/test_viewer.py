@@ -154,6 +154,19 @@ def _browser(downloads: Path) -> object:
     return driver
 
 
+def _hand_pixels(shot: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W') bool masks of the two hands' colours (HAND_RGBA, shaded) in the scene part of a
+    screenshot (left of the control panel): blue-grey, blue well above red; orange, the
+    reverse."""
+    from PIL import Image
+
+    image = np.asarray(Image.open(shot).convert("RGB"), dtype=np.int64)  # (H, W, 3)
+    scene = image[:, : image.shape[1] * 2 // 3]
+    blue = (scene[..., 2] - scene[..., 0] > 60) & (scene[..., 2] > 120)
+    orange = (scene[..., 0] - scene[..., 2] > 80) & (scene[..., 0] > 150)
+    return blue, orange
+
+
 @pytest.mark.slow
 def test_the_page_lists_the_objects_and_renders_the_scene_in_a_browser(run: Path, tmp_path: Path) -> None:
     pytest.importorskip("viser")
@@ -179,9 +192,14 @@ def test_the_page_lists_the_objects_and_renders_the_scene_in_a_browser(run: Path
             assert "mug #1 (seed 4)\nstage retargeted, label fc" in text
             assert driver.execute_script("return document.querySelectorAll('canvas').length") >= 1  # type: ignore[attr-defined]
             assert len(v.server.get_clients()) == 1
-            time.sleep(3.0)  # the meshes arrive and draw
             shot = tmp_path / "viewer.png"
-            driver.save_screenshot(str(shot))  # type: ignore[attr-defined]
+            deadline = time.monotonic() + 90  # the meshes arrive and draw (seconds on a busy CPU)
+            while True:
+                time.sleep(2.0)
+                driver.save_screenshot(str(shot))  # type: ignore[attr-defined]
+                blue, orange = _hand_pixels(shot)
+                if (blue.mean() > 0.002 and orange.mean() > 0.002) or time.monotonic() > deadline:
+                    break
             if os.environ.get("SYNMANDEX_KEEP_SCREENSHOT"):  # docs/viewer.md's picture
                 shutil.copy(shot, os.environ["SYNMANDEX_KEEP_SCREENSHOT"])
             # Save PNG: the browser renders the view and downloads it
@@ -198,11 +216,7 @@ def test_the_page_lists_the_objects_and_renders_the_scene_in_a_browser(run: Path
     assert Image.open(saved).size == (960, 720)
     errors = [x for x in logs if x["level"] == "SEVERE"]
     assert errors == [], errors
-    image = np.asarray(Image.open(shot).convert("RGB"), dtype=np.int64)  # (H, W, 3)
-    scene = image[:, : image.shape[1] * 2 // 3]  # left of the control panel
-    # the hands' colours (HAND_RGBA, shaded): blue-grey, blue well above red; orange, the reverse
-    blue = (scene[..., 2] - scene[..., 0] > 60) & (scene[..., 2] > 120)
-    orange = (scene[..., 0] - scene[..., 2] > 80) & (scene[..., 0] > 150)
+    blue, orange = _hand_pixels(shot)
     assert blue.mean() > 0.002, blue.mean()
     assert orange.mean() > 0.002, orange.mean()
 
